@@ -1,0 +1,29 @@
+"""camrot: 3DRot, geometry-consistent camera rotation and mirroring about the optical centre.
+
+A pure rotation about the optical centre moves every pixel by one homography,
+``H = K' R K^-1``, whatever the scene depth, so the image, intrinsics, depth (with its
+values), masks, normals, points, cuboids and keypoints can all be updated exactly.
+
+Example:
+    >>> import numpy as np, camrot
+    >>> cam = camrot.Camera.from_fxfycxcy(500, 500, 319.5, 239.5, 640, 480)
+    >>> T = camrot.rotation(cam, yaw=10, pitch=5, roll=5)      # canvas="expand"
+    >>> uv, visible = T.apply_pixels(np.array([[319.5, 239.5]]))
+    >>> X = T.apply_points(np.array([[0.0, 0.0, 5.0]]))
+    >>> bool(np.allclose(T.dst.project(X)[0], uv))
+    True
+"""
+from . import geometry, policy
+from .geometry.camera import Camera
+from .policy import RandomCameraRotation, preset
+from .targets import TARGETS, apply_to_sample, register_target
+from .transform import CameraTransform, identity, linear, mirror, rotation
+
+presets = policy
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Camera", "CameraTransform", "RandomCameraRotation", "TARGETS", "apply_to_sample", "geometry",
+    "identity", "linear", "mirror", "policy", "preset", "presets", "register_target", "rotation",
+]

@@ -1,0 +1,1 @@
+"""Warp backends: OpenCV on CPU (``opencv``) and batched torch (``camrot.torch``)."""

@@ -1,0 +1,229 @@
+"""Validated pinhole camera (SPEC §1): K with skew, image size, pixel-centre convention."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._xp import homogeneous, matvec, namespace
+
+
+def _as_matrix(name: str, a: Any, shape: tuple[int, ...]) -> np.ndarray:
+    if isinstance(a, (str, bytes)) or a is None:
+        raise TypeError(f"{name} must be a numeric array of shape {shape}, got {type(a).__name__}")
+    try:
+        m = np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise TypeError(f"{name} must be a numeric array of shape {shape}: {e}") from None
+    if m.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {m.shape}")
+    if not np.all(np.isfinite(m)):
+        raise ValueError(f"{name} must be finite, got {m.tolist()}")
+    return m
+
+
+def validate_K(K: Any) -> np.ndarray:
+    """Check an intrinsic matrix and return it as float64 (3,3).
+
+    Expects ``[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`` with finite entries and fx, fy > 0.
+    A K with ``K[2,2] != 1`` is accepted if it is a scaled version of that form.
+    """
+    K = _as_matrix("K", K, (3, 3)).copy()
+    if K[2, 2] == 0 or abs(np.linalg.det(K)) < 1e-12 * max(1.0, np.abs(K).max()) ** 3:
+        raise ValueError(f"K is singular: {K.tolist()}; expected [[fx, s, cx], [0, fy, cy], [0, 0, 1]]")
+    K = K / K[2, 2]
+    if abs(K[1, 0]) > 1e-9 * abs(K[1, 1]) or abs(K[2, 0]) > 1e-12 or abs(K[2, 1]) > 1e-12:
+        raise ValueError(f"K must be upper-triangular [[fx, s, cx], [0, fy, cy], [0, 0, 1]], got {K.tolist()}")
+    K[1, 0] = K[2, 0] = K[2, 1] = 0.0
+    if K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise ValueError(f"K must have fx > 0 and fy > 0, got fx={K[0, 0]}, fy={K[1, 1]}")
+    return K
+
+
+def _check_size(width: Any, height: Any) -> tuple[int, int]:
+    out = []
+    for name, v in (("width", width), ("height", height)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+            if isinstance(v, (float, np.floating)) and float(v).is_integer():
+                v = int(v)
+            else:
+                raise TypeError(f"{name} must be an int, got {v!r}")
+        if v <= 0:
+            raise ValueError(f"{name} must be > 0, got {v}")
+        out.append(int(v))
+    return out[0], out[1]
+
+
+def rq_decompose(M: Any) -> tuple[np.ndarray, np.ndarray]:
+    """RQ decomposition ``M = K @ R`` of a (3,3) matrix.
+
+    K is upper-triangular with a positive diagonal, R is orthonormal. If ``det(M) > 0``,
+    R is a proper rotation (det +1). Scale is kept (K[2,2] is not normalised).
+    """
+    M = np.asarray(M, dtype=np.float64)
+    flip = np.eye(3)[::-1]
+    q, r = np.linalg.qr((flip @ M).T)
+    K = flip @ r.T @ flip
+    R = flip @ q.T
+    s = np.sign(np.diag(K))
+    s[s == 0] = 1.0
+    sign = np.diag(s)
+    return K @ sign, sign @ R
+
+
+def decompose_projection(P: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split a (3,4) projection ``P = K [R | t]`` into K (K[2,2]=1), R in SO(3) and t (3,).
+
+    The optical centre in P's frame is ``C = -R.T @ t``.
+    """
+    P = _as_matrix("P", P, (3, 4))
+    M = P[:, :3]
+    if abs(np.linalg.det(M)) < 1e-12 * max(1.0, np.abs(M).max()) ** 3:
+        raise ValueError(f"P[:, :3] is singular, so P is not a finite camera: {P.tolist()}")
+    if np.linalg.det(M) < 0:
+        P = -P
+        M = P[:, :3]
+    K, R = rq_decompose(M)
+    t = np.linalg.solve(K, P[:, 3])
+    s = K[2, 2]
+    return K / s, R, t
+
+
+@dataclass(frozen=True, eq=False)
+class Camera:
+    """A validated pinhole camera.
+
+    Args:
+        K: (3,3) intrinsics ``[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`` in pixels; integer
+            pixel coordinates are pixel centres, so the image spans u in [-0.5, W-0.5].
+        width, height: image size in pixels (> 0).
+    """
+
+    K: np.ndarray
+    width: int
+    height: int
+
+    def __init__(self, K: Any, width: Any, height: Any) -> None:
+        K = validate_K(K)
+        K.setflags(write=False)
+        w, h = _check_size(width, height)
+        object.__setattr__(self, "K", K)
+        object.__setattr__(self, "width", w)
+        object.__setattr__(self, "height", h)
+
+    # -- constructors -------------------------------------------------------
+    @classmethod
+    def from_fxfycxcy(cls, fx: float, fy: float, cx: float, cy: float, width: int, height: int,
+                      skew: float = 0.0) -> "Camera":
+        """Camera from focal lengths, principal point and optional skew (pixels)."""
+        return cls([[fx, skew, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]], width, height)
+
+    @classmethod
+    def from_projection(cls, P: Any, width: int, height: int) -> tuple["Camera", np.ndarray, np.ndarray]:
+        """Decompose a (3,4) or (4,4) projection ``P = K [R | t]`` (e.g. KITTI P2).
+
+        Returns ``(camera, R, t)``: a point X in P's frame is ``R @ X + t`` in this
+        camera's own frame, whose origin is the true optical centre. Rotate there.
+        """
+        P = np.asarray(P, dtype=np.float64)
+        if P.shape == (4, 4):
+            P = P[:3]
+        K, R, t = decompose_projection(P)
+        return cls(K, width, height), R, t
+
+    # -- properties ---------------------------------------------------------
+    @property
+    def fx(self) -> float:
+        return float(self.K[0, 0])
+
+    @property
+    def fy(self) -> float:
+        return float(self.K[1, 1])
+
+    @property
+    def cx(self) -> float:
+        return float(self.K[0, 2])
+
+    @property
+    def cy(self) -> float:
+        return float(self.K[1, 2])
+
+    @property
+    def skew(self) -> float:
+        return float(self.K[0, 1])
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height)."""
+        return self.width, self.height
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(height, width), as numpy image shapes."""
+        return self.height, self.width
+
+    @property
+    def K_inv(self) -> np.ndarray:
+        return np.linalg.inv(self.K)
+
+    # -- helpers ------------------------------------------------------------
+    def with_K(self, K: Any) -> "Camera":
+        return Camera(K, self.width, self.height)
+
+    def resized(self, width: int, height: int) -> "Camera":
+        """The camera after resizing the image to (width, height), pixel-centre convention.
+
+        u' = (u + 0.5) * sx - 0.5 with sx = width / W (likewise v).
+        """
+        w, h = _check_size(width, height)
+        sx, sy = w / self.width, h / self.height
+        S = np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
+        return Camera(S @ self.K, w, h)
+
+    def cropped(self, x0: float, y0: float, width: int, height: int) -> "Camera":
+        """The camera after cropping ``img[y0:y0+height, x0:x0+width]`` (x0, y0 may be negative: padding)."""
+        K = self.K.copy()
+        K[0, 2] -= x0
+        K[1, 2] -= y0
+        return Camera(K, width, height)
+
+    def project(self, X: Any) -> tuple[Any, Any]:
+        """Project camera-frame points (..., 3) -> (uv (..., 2), z (...)). Points with z <= 0 get NaN uv."""
+        xp = namespace(X)
+        K = self.K if xp is np else xp.as_tensor(self.K, dtype=X.dtype, device=X.device)
+        p = matvec(K, X)
+        z = X[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = p[..., :2] / p[..., 2:3]
+        uv = xp.where((z > 0)[..., None], uv, xp.full_like(uv, float("nan")))
+        return uv, z
+
+    def rays(self, uv: Any) -> Any:
+        """Back-project pixels (..., 2) to rays ``K^-1 [u, v, 1]`` (..., 3) with z = 1."""
+        xp = namespace(uv)
+        Ki = self.K_inv if xp is np else xp.as_tensor(self.K_inv, dtype=uv.dtype, device=uv.device)
+        return matvec(Ki, homogeneous(uv))
+
+    def unproject(self, uv: Any, z: Any) -> Any:
+        """Pixels (..., 2) with z-depth (...) -> camera-frame points (..., 3)."""
+        return self.rays(uv) * z[..., None]
+
+    def corners(self) -> np.ndarray:
+        """The image's outer corners (4,2): (-0.5,-0.5), (W-0.5,-0.5), (W-0.5,H-0.5), (-0.5,H-0.5)."""
+        w, h = self.width - 0.5, self.height - 0.5
+        return np.array([[-0.5, -0.5], [w, -0.5], [w, h], [-0.5, h]])
+
+    def isclose(self, other: "Camera", atol: float = 1e-6) -> bool:
+        return (self.width, self.height) == (other.width, other.height) and bool(
+            np.allclose(self.K, other.K, rtol=0, atol=atol))
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Camera) and self.isclose(other, 0.0)
+
+    def __hash__(self) -> int:
+        return hash((self.width, self.height, self.K.tobytes()))
+
+    def __repr__(self) -> str:
+        return (f"Camera(fx={self.fx:.6g}, fy={self.fy:.6g}, cx={self.cx:.6g}, cy={self.cy:.6g}, "
+                f"skew={self.skew:.3g}, width={self.width}, height={self.height})")

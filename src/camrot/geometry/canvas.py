@@ -1,0 +1,130 @@
+"""Output canvases (SPEC §5): ``expand`` (the paper's padding and principal-point
+realignment), ``same`` and ``valid``.
+
+Each policy returns the destination :class:`Camera`: K' keeps fx, fy and skew of the
+source and, for ``expand``/``valid``, puts the principal point at the canvas centre
+((W'-1)/2, (H'-1)/2) in the pixel-centre convention.
+"""
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+
+from .camera import Camera
+
+CanvasPolicy = Literal["expand", "same", "valid"]
+Overflow = Literal["error", "clamp"]
+
+_MIN_Z = 1e-6
+
+
+def footprint(cam: Camera, A: np.ndarray) -> np.ndarray:
+    """The source image's outer corners after the point transform A, as (4, 2) pixel
+    offsets from the destination principal point (K0 = K with principal point (0, 0)).
+
+    Raises ValueError if a corner ray reaches z <= 0 (the canvas would be unbounded).
+    """
+    rays = cam.rays(cam.corners()) @ np.asarray(A, dtype=np.float64).T
+    z = rays[:, 2]
+    if np.any(z <= _MIN_Z):
+        raise ValueError(
+            "the rotation sends an image corner to or behind the camera plane (z' <= 0), so the "
+            f"'expand' canvas would be unbounded (corner z' = {np.round(z, 4).tolist()}); use a smaller "
+            "rotation or canvas='same'")
+    K0 = cam.K.copy()
+    K0[:2, 2] = 0.0
+    p = rays @ K0.T
+    return p[:, :2] / p[:, 2:3]
+
+
+def _centred_camera(cam: Camera, width: int, height: int) -> Camera:
+    K = cam.K.copy()
+    K[0, 2] = (width - 1) / 2.0
+    K[1, 2] = (height - 1) / 2.0
+    return Camera(K, width, height)
+
+
+def _bound(cam: Camera, w: int, h: int, max_canvas: float, on_overflow: Overflow) -> tuple[int, int]:
+    limit_w, limit_h = int(math.floor(max_canvas * cam.width)), int(math.floor(max_canvas * cam.height))
+    if w <= limit_w and h <= limit_h:
+        return w, h
+    if on_overflow == "clamp":
+        return min(w, limit_w), min(h, limit_h)
+    if on_overflow != "error":
+        raise ValueError(f"on_overflow must be 'error' or 'clamp', got {on_overflow!r}")
+    raise ValueError(
+        f"the 'expand' canvas would be {w}x{h}, over the bound of {max_canvas:g}x the source "
+        f"{cam.width}x{cam.height} ({limit_w}x{limit_h}); raise max_canvas, pass on_overflow='clamp', "
+        "or use a smaller rotation")
+
+
+def expand_canvas(cam: Camera, A: np.ndarray, max_canvas: float = 3.0,
+                  on_overflow: Overflow = "error") -> Camera:
+    """Smallest canvas centred on the principal point containing the warped source footprint.
+
+    ``W' = ceil(2 max|u'|)``, ``H' = ceil(2 max|v'|)`` over the footprint corners, principal point at
+    the canvas centre. ``max_canvas`` bounds each side to that multiple of the source side;
+    beyond it, raise (``on_overflow='error'``) or crop symmetrically (``'clamp'``).
+    """
+    if not (max_canvas > 0 and math.isfinite(max_canvas)):
+        raise ValueError(f"max_canvas must be a positive finite number, got {max_canvas!r}")
+    fp = footprint(cam, A)
+    xmax, ymax = np.abs(fp).max(0)
+    lim = 1e6 * max(cam.width, cam.height)
+    if not (xmax < lim and ymax < lim):
+        raise ValueError(f"the 'expand' canvas is unbounded (half-size {xmax:.3g}x{ymax:.3g} px)")
+    w = max(1, int(math.ceil(2 * xmax - 1e-6)))
+    h = max(1, int(math.ceil(2 * ymax - 1e-6)))
+    w, h = _bound(cam, w, h, max_canvas, on_overflow)
+    return _centred_camera(cam, w, h)
+
+
+def valid_canvas(cam: Camera, A: np.ndarray) -> Camera:
+    """Largest-area canvas centred on the principal point that lies wholly inside the footprint.
+
+    The footprint is a convex quad q_i (pixel offsets from the principal point). A centred
+    rectangle (+-a, +-b) is inside iff ``|n_x| a + |n_y| b <= c`` for every edge n.x <= c;
+    the area a*b is maximised over those constraints exactly (single-edge optima and
+    pairwise vertices).
+    """
+    q = footprint(cam, A)
+    if np.cross(q[1] - q[0], q[2] - q[1]) < 0:  # make counter-clockwise in (u, v)
+        q = q[::-1]
+    e = np.roll(q, -1, axis=0) - q
+    n = np.stack([e[:, 1], -e[:, 0]], 1)  # outward for the orientation above
+    c = (n * q).sum(1)
+    if np.any(c <= 0):
+        raise ValueError("the principal point does not see the source image; no 'valid' canvas exists")
+    an = np.abs(n)
+    cands = []
+    for i in range(4):
+        if an[i, 0] > 0 and an[i, 1] > 0:
+            cands.append((c[i] / (2 * an[i, 0]), c[i] / (2 * an[i, 1])))
+        for j in range(i + 1, 4):
+            M = np.array([an[i], an[j]])
+            if abs(np.linalg.det(M)) > 1e-12:
+                cands.append(tuple(np.linalg.solve(M, [c[i], c[j]])))
+    best, area = (0.0, 0.0), -1.0
+    for a, b in cands:
+        if a > 0 and b > 0 and np.all(an[:, 0] * a + an[:, 1] * b <= c * (1 + 1e-9)) and a * b > area:
+            best, area = (a, b), a * b
+    w, h = int(math.floor(2 * best[0] + 1e-6)), int(math.floor(2 * best[1] + 1e-6))
+    if w < 1 or h < 1:
+        raise ValueError("the 'valid' canvas is empty for this rotation")
+    return _centred_camera(cam, w, h)
+
+
+def make_canvas(cam: Camera, A: np.ndarray, canvas: CanvasPolicy | Camera = "expand",
+                max_canvas: float = 3.0, on_overflow: Overflow = "error") -> Camera:
+    """The destination camera for a policy name, or an explicit :class:`Camera` passed through."""
+    if isinstance(canvas, Camera):
+        return canvas
+    if canvas == "expand":
+        return expand_canvas(cam, A, max_canvas, on_overflow)
+    if canvas == "same":
+        return cam
+    if canvas == "valid":
+        return valid_canvas(cam, A)
+    raise ValueError(f"canvas must be 'expand', 'same', 'valid' or a Camera, got {canvas!r}")

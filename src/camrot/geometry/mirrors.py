@@ -1,0 +1,64 @@
+"""Mirrors and chirality (SPEC §4)."""
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from .camera import Camera
+
+MirrorAxis = Literal["horizontal", "vertical"]
+
+#: Omni3D / pytorch3d corner signs along the object's (x, y, z) axes, in corner-index order.
+CORNER_SIGNS = np.array([
+    [-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1],
+    [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1],
+], dtype=np.float64)
+
+
+def mirror_matrix(axis: MirrorAxis = "horizontal") -> np.ndarray:
+    """Point transform of a mirror: diag(-1, 1, 1) (horizontal) or diag(1, -1, 1) (vertical)."""
+    if axis == "horizontal":
+        return np.diag([-1.0, 1.0, 1.0])
+    if axis == "vertical":
+        return np.diag([1.0, -1.0, 1.0])
+    raise ValueError(f"mirror axis must be 'horizontal' or 'vertical', got {axis!r}")
+
+
+def mirrored_camera(cam: Camera, axis: MirrorAxis = "horizontal") -> Camera:
+    """The camera that sees the mirrored image ``np.fliplr`` (or ``flipud``) of ``cam``.
+
+    Horizontal: cx' = W-1-cx and skew' = -skew (u' = W-1-u for every point). Vertical:
+    cy' = H-1-cy and skew' = -skew.
+    """
+    K = cam.K.copy()
+    mirror_matrix(axis)  # validates axis
+    K[0, 1] = -K[0, 1]
+    if axis == "horizontal":
+        K[0, 2] = cam.width - 1 - K[0, 2]
+    else:
+        K[1, 2] = cam.height - 1 - K[1, 2]
+    return Camera(K, cam.width, cam.height)
+
+
+def chirality_fix(free_axis: int = 2) -> np.ndarray:
+    """D = diag with -1 on the object's free axis (neither gravity nor heading).
+
+    A mirrored cuboid pose is ``M @ R_obj @ D``, a proper rotation. Omni3D: x = length
+    (heading), y = height (gravity), z = width, so ``free_axis=2``.
+    """
+    if free_axis not in (0, 1, 2):
+        raise ValueError(f"free_axis must be 0, 1 or 2, got {free_axis!r}")
+    d = np.ones(3)
+    d[free_axis] = -1.0
+    return np.diag(d)
+
+
+def corner_permutation(free_axis: int = 2) -> np.ndarray:
+    """Index map ``perm`` with ``new_corners[i] = mirrored_corners[perm[i]]``.
+
+    Negating the free axis swaps each corner with the one whose sign differs on that axis.
+    """
+    D = np.diag(chirality_fix(free_axis))
+    target = CORNER_SIGNS * D
+    return np.array([int(np.flatnonzero((CORNER_SIGNS == t).all(1))[0]) for t in target])

@@ -1,0 +1,186 @@
+"""Random policy: samples a deterministic :class:`CameraTransform` per sample (SPEC §6).
+
+Seeding: ``seed=None`` draws fresh OS entropy. With an integer seed the stream is
+reproducible; inside a torch DataLoader worker it is derived from ``(seed, worker seed)``,
+so workers draw different streams, and a fixed ``torch.manual_seed`` reproduces them all.
+A call can also pass its own ``rng`` (a ``numpy.random.Generator``) or a per-sample
+``key`` (e.g. the dataset index) for order-independent determinism.
+"""
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+from .geometry.camera import Camera
+from .geometry.canvas import CanvasPolicy, Overflow
+from .targets import apply_to_sample
+from .transform import CameraTransform, identity, mirror, rotation
+
+AngleRange = float | tuple[float, float] | Sequence[float]
+
+
+def _range(name: str, r: AngleRange) -> tuple[float, float]:
+    if isinstance(r, (int, float, np.integer, np.floating)):
+        if r < 0:
+            raise ValueError(f"{name} as a max angle must be >= 0, got {r}")
+        return -float(r), float(r)
+    lo, hi = (float(x) for x in r)
+    if not lo <= hi:
+        raise ValueError(f"{name} range must have low <= high, got ({lo}, {hi})")
+    return lo, hi
+
+
+def _prob(name: str, p: float) -> float:
+    if not 0.0 <= float(p) <= 1.0:
+        raise ValueError(f"{name} must be a probability in [0, 1], got {p}")
+    return float(p)
+
+
+def _worker_seed() -> int | None:
+    torch = sys.modules.get("torch")
+    if torch is None:
+        return None
+    info = torch.utils.data.get_worker_info()
+    return None if info is None else int(info.seed)
+
+
+class RandomCameraRotation:
+    """Randomly rotate (and optionally mirror) the camera about its optical centre.
+
+    Args:
+        yaw, pitch, roll: max angle in degrees (uniform in [-max, max]) or an explicit (low, high).
+        p: probability that the rotation fires.
+        mirror: probability of a horizontal, chirality-safe mirror (applied after the rotation).
+        canvas: ``'expand'`` (paper), ``'same'`` or ``'valid'`` for fired rotations. When the
+            rotation does not fire the camera and canvas are unchanged.
+        max_canvas, on_overflow: the canvas memory bound (see :func:`camrot.rotation`).
+        free_axis, chirality: cuboid mirror convention (Omni3D: free_axis=2).
+        seed: int for a reproducible stream, None for OS entropy.
+
+    ``aug(sample)`` takes a framework-neutral dict (``image``, ``K`` required; ``depth``,
+    ``range``, ``mask``, ``segmentation``, ``nocs``, ``normals``, ``pointmap``, ``points``,
+    ``cuboids``, ``keypoints``, ``extrinsics``, ``gravity`` optional) and returns a new dict
+    with those keys updated plus ``valid_mask`` and ``transform``.
+
+    Example:
+        >>> import numpy as np, camrot
+        >>> aug = camrot.RandomCameraRotation(yaw=10, pitch=5, roll=5, p=1.0, seed=0)
+        >>> K = np.array([[500.0, 0, 319.5], [0, 500.0, 239.5], [0, 0, 1]])
+        >>> out = aug({"image": np.zeros((480, 640, 3), np.uint8), "K": K})
+        >>> out["image"].shape == out["valid_mask"].shape + (3,)
+        True
+    """
+
+    def __init__(self, yaw: AngleRange = 0.0, pitch: AngleRange = 0.0, roll: AngleRange = 0.0,
+                 p: float = 1.0, mirror: float = 0.0, canvas: CanvasPolicy = "expand",
+                 max_canvas: float = 3.0, on_overflow: Overflow = "error", free_axis: int = 2,
+                 chirality: str = "safe", seed: int | None = None) -> None:
+        self.yaw, self.pitch, self.roll = _range("yaw", yaw), _range("pitch", pitch), _range("roll", roll)
+        self.p, self.mirror = _prob("p", p), _prob("mirror", mirror)
+        if canvas not in ("expand", "same", "valid"):
+            raise ValueError(f"canvas must be 'expand', 'same' or 'valid', got {canvas!r}")
+        self.canvas, self.max_canvas, self.on_overflow = canvas, max_canvas, on_overflow
+        self.free_axis, self.chirality = free_axis, chirality
+        if seed is not None and not isinstance(seed, (int, np.integer)):
+            raise TypeError(f"seed must be an int or None, got {type(seed).__name__}")
+        self.seed = seed
+        self._rng: np.random.Generator | None = None
+        self._rng_owner: tuple[int, int | None] | None = None
+
+    # -- randomness ---------------------------------------------------------
+    def _generator(self) -> np.random.Generator:
+        owner = (os.getpid(), _worker_seed())
+        if self._rng is None or self._rng_owner != owner:
+            if self.seed is None:
+                self._rng = np.random.default_rng()
+            else:
+                entropy = [int(self.seed)] + ([] if owner[1] is None else [owner[1]])
+                self._rng = np.random.default_rng(np.random.SeedSequence(entropy))
+            self._rng_owner = owner
+        return self._rng
+
+    def rng_for(self, key: int) -> np.random.Generator:
+        """A generator determined by (seed, key) alone: same key, same draw, in any process."""
+        return np.random.default_rng(np.random.SeedSequence([0 if self.seed is None else int(self.seed), int(key)]))
+
+    @dataclass(frozen=True)
+    class Params:
+        fired: bool
+        yaw: float
+        pitch: float
+        roll: float
+        mirrored: bool
+
+    def sample_params(self, rng: np.random.Generator | None = None) -> "RandomCameraRotation.Params":
+        """Draw (fired, yaw, pitch, roll, mirrored); always consumes the same number of draws."""
+        g = rng if rng is not None else self._generator()
+        u = g.random(5)
+        fired = bool(u[0] < self.p)
+        angles = [lo + (hi - lo) * x for (lo, hi), x in zip((self.yaw, self.pitch, self.roll), u[1:4])]
+        return self.Params(fired, *(a if fired else 0.0 for a in angles), mirrored=bool(u[4] < self.mirror))
+
+    def build(self, cam: Camera, params: "RandomCameraRotation.Params") -> CameraTransform:
+        """The deterministic transform for drawn parameters."""
+        T = (rotation(cam, params.yaw, params.pitch, params.roll, canvas=self.canvas,
+                      max_canvas=self.max_canvas, on_overflow=self.on_overflow)
+             if params.fired else identity(cam))
+        return T.then(mirror(T.dst)) if params.mirrored else T
+
+    def sample_transform(self, cam: Camera, rng: np.random.Generator | None = None) -> CameraTransform:
+        """Sample a transform for ``cam``."""
+        return self.build(cam, self.sample_params(rng))
+
+    # -- dict in, dict out --------------------------------------------------
+    def __call__(self, sample: dict, rng: np.random.Generator | None = None, key: int | None = None) -> dict:
+        if not isinstance(sample, dict):
+            raise TypeError(f"sample must be a dict, got {type(sample).__name__}")
+        for k in ("image", "K"):
+            if k not in sample:
+                raise ValueError(f"sample needs key {k!r} (has {sorted(sample)})")
+        img = sample["image"]
+        if not isinstance(img, np.ndarray) or img.ndim not in (2, 3):
+            raise TypeError("sample['image'] must be a numpy array (H, W[, C])")
+        cam = Camera(sample["K"], img.shape[1], img.shape[0])
+        if rng is None and key is not None:
+            rng = self.rng_for(key)
+        T = self.sample_transform(cam, rng)
+        return apply_to_sample(T, sample, free_axis=self.free_axis, chirality=self.chirality)
+
+    def __repr__(self) -> str:
+        return (f"RandomCameraRotation(yaw={self.yaw}, pitch={self.pitch}, roll={self.roll}, p={self.p}, "
+                f"mirror={self.mirror}, canvas={self.canvas!r}, seed={self.seed})")
+
+
+# -- the paper's settings (SPEC §6) ------------------------------------------------
+
+def omni3d_sunrgbd(**kw: Any) -> RandomCameraRotation:
+    """SUN RGB-D / Omni3D mono 3D detection: p=0.8, yaw ±10°, pitch ±5°, roll ±5°, safe mirror p=0.5."""
+    return RandomCameraRotation(**{**dict(yaw=10, pitch=5, roll=5, p=0.8, mirror=0.5), **kw})
+
+
+def nyu_bts(**kw: Any) -> RandomCameraRotation:
+    """NYU depth (BTS), the best "2-2-5" schedule: p=0.7, yaw ±2°, pitch ±2°, roll ±5°.
+
+    (The paper's appendix text says yaw/pitch ±3°; pass yaw=3, pitch=3 for that variant.)
+    """
+    return RandomCameraRotation(**{**dict(yaw=2, pitch=2, roll=5, p=0.7), **kw})
+
+
+def kitti_mvxnet(**kw: Any) -> RandomCameraRotation:
+    """KITTI LiDAR+RGB (MVX-Net): p=0.3, yaw ±3°, pitch ±3°, roll 0."""
+    return RandomCameraRotation(**{**dict(yaw=3, pitch=3, roll=0, p=0.3), **kw})
+
+
+PRESETS = {"omni3d_sunrgbd": omni3d_sunrgbd, "nyu_bts": nyu_bts, "kitti_mvxnet": kitti_mvxnet}
+
+
+def preset(name: str, **kw: Any) -> RandomCameraRotation:
+    """A named paper preset: 'omni3d_sunrgbd', 'nyu_bts' or 'kitti_mvxnet'."""
+    try:
+        return PRESETS[name](**kw)
+    except KeyError:
+        raise ValueError(f"unknown preset {name!r}; choose from {sorted(PRESETS)}") from None

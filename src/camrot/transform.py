@@ -1,0 +1,385 @@
+"""The deterministic camera transform and one ``warp_*`` / ``apply_*`` method per target.
+
+A :class:`CameraTransform` is a linear point transform ``A`` (a rotation, a mirror, their
+composition, or any invertible map) between a source and a destination :class:`Camera`
+that share the optical centre. Every target is updated from the same ``A``, ``src`` and
+``dst``; pixels move by ``H = K_dst A K_src^-1`` whatever the scene depth.
+"""
+from __future__ import annotations
+
+import math
+from functools import cached_property
+from typing import Any, Literal
+
+import numpy as np
+
+from .backends import opencv as cvb
+from .geometry.camera import Camera, _as_matrix
+from .geometry.canvas import CanvasPolicy, Overflow, make_canvas
+from .geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners
+from .geometry.dense import (linear_parts, range_factor, update_depth, update_disparity, update_normals,
+                             update_points, w_map)
+from .geometry.homography import apply_homography, homography
+from .geometry.mirrors import MirrorAxis, chirality_fix, corner_permutation, mirror_matrix, mirrored_camera
+from .geometry.rotations import camera_rotation, is_rotation
+
+Chirality = Literal["safe", "naive"]
+
+
+def _points(name: str, X: Any, dim: int) -> np.ndarray:
+    if not isinstance(X, (np.ndarray, list, tuple)):
+        raise TypeError(f"{name} must be an array of shape (N, {dim}), got {type(X).__name__}")
+    a = np.asarray(X, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != dim:
+        raise ValueError(f"{name} must have shape (N, {dim}), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite")
+    return a
+
+
+def _stack(name: str, X: Any, shape: tuple[int, ...]) -> np.ndarray:
+    a = np.asarray(X, dtype=np.float64)
+    if a.ndim != len(shape) + 1 or a.shape[1:] != shape:
+        raise ValueError(f"{name} must have shape (N, {', '.join(map(str, shape))}), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite")
+    return a
+
+
+class CameraTransform:
+    """A camera rotation / mirror / linear map about the optical centre.
+
+    Attributes:
+        R: (3, 3) point transform, X_dst = R @ X_src (camera frames). Called A in the paper's
+            general-linear section; for rotations and mirrors it is orthogonal.
+        src, dst: source and destination cameras (same optical centre).
+        H: (3, 3) src -> dst pixel homography ``K_dst R K_src^-1``.
+    """
+
+    def __init__(self, R: Any, src: Camera, dst: Camera) -> None:
+        A = _as_matrix("R", R, (3, 3))
+        if abs(np.linalg.det(A)) < 1e-12:
+            raise ValueError(f"the point transform must be invertible, got {A.tolist()}")
+        if not isinstance(src, Camera) or not isinstance(dst, Camera):
+            raise TypeError("src and dst must be camrot.Camera instances")
+        A.setflags(write=False)
+        self.R, self.src, self.dst = A, src, dst
+        self.H = homography(src.K, A, dst.K)
+        self.H_inv = homography(dst.K, np.linalg.inv(A), src.K)
+        self.H.setflags(write=False)
+        self.H_inv.setflags(write=False)
+
+    # -- algebra ------------------------------------------------------------
+    def then(self, other: "CameraTransform") -> "CameraTransform":
+        """``self`` followed by ``other`` (whose source must be ``self.dst``): point transform other.R @ self.R."""
+        if not isinstance(other, CameraTransform):
+            raise TypeError(f"then() takes a CameraTransform, got {type(other).__name__}")
+        if not other.src.isclose(self.dst, atol=1e-6):
+            raise ValueError(f"cannot compose: the second transform's source {other.src} is not this "
+                             f"transform's destination {self.dst}")
+        return CameraTransform(other.R @ self.R, self.src, other.dst)
+
+    def inverse(self) -> "CameraTransform":
+        """The transform that maps ``dst`` back to ``src``."""
+        return CameraTransform(np.linalg.inv(self.R), self.dst, self.src)
+
+    @property
+    def is_identity(self) -> bool:
+        return bool(np.allclose(self.R, np.eye(3), atol=1e-12)) and self.dst.isclose(self.src, 1e-12)
+
+    @property
+    def is_mirror(self) -> bool:
+        """True if the point transform reverses chirality (det < 0)."""
+        return bool(np.linalg.det(self.R) < 0)
+
+    @property
+    def scale(self) -> float | None:
+        """s if R = s Q with Q orthogonal (1 for rotations and mirrors), else None."""
+        return linear_parts(self.R)[0]
+
+    @property
+    def dst_size(self) -> tuple[int, int]:
+        return self.dst.width, self.dst.height
+
+    def __repr__(self) -> str:
+        return (f"CameraTransform(R={np.round(self.R, 6).tolist()}, src={self.src.width}x{self.src.height}, "
+                f"dst={self.dst.width}x{self.dst.height})")
+
+    # -- dense targets ------------------------------------------------------
+    def _check_dense(self, name: str, a: Any, channels: int | None = None) -> np.ndarray:
+        if not isinstance(a, np.ndarray):
+            raise TypeError(f"{name} must be a numpy array (H, W[, C]), got {type(a).__name__}")
+        if a.ndim not in (2, 3) or a.shape[:2] != (self.src.height, self.src.width):
+            raise ValueError(f"{name} of shape {a.shape} does not match the source camera "
+                             f"(expected ({self.src.height}, {self.src.width}[, C]))")
+        if channels is not None and (a.ndim != 3 or a.shape[2] != channels):
+            raise ValueError(f"{name} must have shape ({self.src.height}, {self.src.width}, {channels}), got {a.shape}")
+        if a.size == 0:
+            raise ValueError(f"{name} is empty")
+        return np.ascontiguousarray(a)
+
+    @cached_property
+    def _flip(self) -> tuple[int, ...] | None:
+        """Axes to np.flip if this transform is an exact pixel flip on an unchanged canvas."""
+        if self.dst_size != (self.src.width, self.src.height):
+            return None
+        W, Hh = self.src.width, self.src.height
+        for axes, M in (((), np.eye(3)), ((1,), [[-1, 0, W - 1], [0, 1, 0], [0, 0, 1]]),
+                        ((0,), [[1, 0, 0], [0, -1, Hh - 1], [0, 0, 1]]),
+                        ((0, 1), [[-1, 0, W - 1], [0, -1, Hh - 1], [0, 0, 1]])):
+            if np.allclose(self.H, M, atol=1e-9):
+                return axes
+        return None
+
+    def _warp(self, a: np.ndarray, interpolation: str, fill: Any) -> np.ndarray:
+        if self._flip is not None:
+            cvb._flag(interpolation)
+            return np.ascontiguousarray(np.flip(a, self._flip)) if self._flip else a.copy()
+        return cvb.warp(a, self.H, self.H_inv, self.dst_size, interpolation, fill)
+
+    def warp_image(self, img: np.ndarray, interpolation: cvb.Interpolation = "bilinear",
+                   fill: Any = 0) -> np.ndarray:
+        """Image or feature map (H, W[, C]) -> (H', W'[, C]), same dtype, any channel count.
+
+        Inverse warp; destination pixels outside the source footprint (or behind the source
+        camera) get ``fill`` and are False in :meth:`valid_mask`.
+        """
+        return self._warp(self._check_dense("image", img), interpolation, fill)
+
+    def warp_mask(self, mask: np.ndarray, fill: Any = 0) -> np.ndarray:
+        """Binary or label mask (H, W[, C]), nearest, same dtype (bool supported)."""
+        return self._warp(self._check_dense("mask", mask), "nearest", fill)
+
+    def warp_segmentation(self, seg: np.ndarray, fill: Any = 0) -> np.ndarray:
+        """Semantic / instance ids (H, W), nearest; labels are never blended. Pass an ignore id as ``fill``."""
+        return self._warp(self._check_dense("segmentation", seg), "nearest", fill)
+
+    @cached_property
+    def _w(self) -> np.ndarray:
+        return w_map(self.H_inv, *self.dst_size)
+
+    def _valued(self, name: str, a: np.ndarray, update: Any, fill: Any) -> np.ndarray:
+        a = self._check_dense(name, a)
+        out = self._warp(a, "nearest", fill)
+        if self._flip is not None and not self._flip:
+            return out
+        if np.issubdtype(a.dtype, np.integer):
+            v = update(out.astype(np.float32), self._w)
+            info = np.iinfo(a.dtype)
+            out = np.clip(np.rint(v), info.min, info.max).astype(a.dtype)
+        else:
+            w = self._w if a.dtype == np.float32 else self._w.astype(a.dtype)
+            out = update(out, w)
+        behind = cvb.behind_mask(self.H_inv, *self.dst_size)
+        if behind is not None:
+            out[behind] = fill
+        return out
+
+    def warp_depth(self, depth: np.ndarray, fill: float = 0) -> np.ndarray:
+        """z-depth (H, W): nearest sample, then ``z' = z * (R K^-1 p)_z`` at the source location p.
+
+        0 or NaN stays invalid. float32 stays float32; integer depth (e.g. uint16 mm) is
+        rounded back to its dtype.
+        """
+        return self._valued("depth", depth, update_depth, fill)
+
+    def warp_disparity(self, disparity: np.ndarray, fill: float = 0) -> np.ndarray:
+        """Disparity / inverse depth (H, W): nearest, then ``d' = d / (R K^-1 p)_z``."""
+        return self._valued("disparity", disparity, update_disparity, fill)
+
+    def warp_range(self, rng: np.ndarray, fill: float = 0) -> np.ndarray:
+        """Range map (Euclidean distance to the optical centre), nearest; unchanged by rotations and mirrors."""
+        out = self._warp(self._check_dense("range", rng), "nearest", fill)
+        f = range_factor(self.R, self.dst.K, *self.dst_size)
+        if np.isscalar(f) and f == 1.0:
+            return out
+        return (out * np.asarray(f, dtype=out.dtype)).astype(out.dtype)
+
+    def warp_nocs(self, nocs: np.ndarray, fill: Any = 0) -> np.ndarray:
+        """NOCS map (H, W, 3): nearest; object coordinates do not change."""
+        return self._warp(self._check_dense("nocs", nocs), "nearest", fill)
+
+    def warp_normals(self, normals: np.ndarray, interpolation: cvb.Interpolation = "nearest") -> np.ndarray:
+        """Camera-frame normals (H, W, 3): sample, then ``n' = R^-T n`` re-normalised (zero = invalid stays 0)."""
+        n = self._check_dense("normals", normals, 3)
+        out = self._warp(n, interpolation, 0)
+        return update_normals(out, self.R).astype(n.dtype, copy=False)
+
+    def warp_pointmap(self, points: np.ndarray, fill: float = 0) -> np.ndarray:
+        """Camera-frame XYZ per pixel (H, W, 3): nearest, then ``X' = R X``; filled pixels stay ``fill``."""
+        X = self._check_dense("pointmap", points, 3)
+        out = self._warp(X, "nearest", fill)
+        res = update_points(out, self.R).astype(X.dtype, copy=False)
+        res[~self.valid_mask()] = fill
+        return res
+
+    def valid_mask(self) -> np.ndarray:
+        """Bool (H', W'): destination pixels that see the source image (nearest source pixel exists, ray in front)."""
+        if self._flip is not None:
+            return np.ones((self.dst.height, self.dst.width), bool)
+        return cvb.footprint_mask(self.H, self.H_inv, (self.src.width, self.src.height), self.dst_size)
+
+    # -- sparse targets -----------------------------------------------------
+    def apply_points(self, X: Any) -> np.ndarray:
+        """Camera-frame points (N, 3) -> (N, 3): ``X' = R X``. Points behind the camera stay valid 3D points."""
+        return update_points(_points("points", X, 3), self.R)
+
+    def _similarity(self) -> tuple[float, np.ndarray]:
+        s, Q = linear_parts(self.R)
+        if s is None:
+            raise ValueError("a cuboid does not stay a cuboid under a non-similarity linear map (shear or "
+                             "non-uniform scale; see the paper's appendix 'Loss of Cuboid Structure'); "
+                             "transform its corners with apply_points instead")
+        return s, Q
+
+    def apply_cuboids(self, R_obj: Any, center: Any, size: Any, free_axis: int = 2,
+                      chirality: Chirality = "safe") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Cuboids (N,3,3), (N,3), (N,3) -> (R_obj', center', size').
+
+        ``R_obj' = Q R_obj`` (Q = R / s); under a mirror (det < 0) with ``chirality='safe'``
+        the free object axis is negated, ``R_obj' = Q R_obj D``, so det stays +1 and corners
+        keep their up/front meaning (re-ordered: see :meth:`apply_corners`). ``'naive'``
+        keeps det = -1 (the paper's ablation "F"). ``center' = R center``, ``size' = s size``.
+        """
+        Ro = _stack("R_obj", R_obj, (3, 3))
+        c = _stack("center", center, (3,))
+        sz = _stack("size", size, (3,))
+        if not (len(Ro) == len(c) == len(sz)):
+            raise ValueError(f"R_obj, center and size must have the same length, got {len(Ro)}, {len(c)}, {len(sz)}")
+        s, Q = self._similarity()
+        R_new = Q @ Ro
+        if self.is_mirror:
+            if chirality == "safe":
+                R_new = R_new @ chirality_fix(free_axis)
+            elif chirality != "naive":
+                raise ValueError(f"chirality must be 'safe' or 'naive', got {chirality!r}")
+        return R_new, update_points(c, self.R), sz * s
+
+    def apply_corners(self, corners: Any, free_axis: int = 2, chirality: Chirality = "safe") -> np.ndarray:
+        """Cuboid corners (N, 8, 3), Omni3D order -> transformed corners (N, 8, 3).
+
+        Under a chirality-safe mirror the corners are re-ordered, so that corner i equals
+        corner i rebuilt from the pose returned by :meth:`apply_cuboids`.
+        """
+        c = _stack("corners", corners, (8, 3))
+        self._similarity()
+        out = update_points(c, self.R)
+        if self.is_mirror and chirality == "safe":
+            out = out[:, corner_permutation(free_axis)]
+        return out
+
+    def apply_extrinsics(self, R_wc: Any, t_wc: Any) -> tuple[np.ndarray, np.ndarray]:
+        """World->camera extrinsics (3,3),(3,) or batched -> (R R_wc, R t_wc)."""
+        Rw = np.asarray(R_wc, dtype=np.float64)
+        tw = np.asarray(t_wc, dtype=np.float64)
+        if Rw.shape[-2:] != (3, 3) or tw.shape[-1:] != (3,) or Rw.shape[:-2] != tw.shape[:-1]:
+            raise ValueError(f"extrinsics must be R (..., 3, 3) and t (..., 3), got {Rw.shape} and {tw.shape}")
+        return self.R @ Rw, tw @ self.R.T
+
+    def apply_gravity(self, g: Any) -> np.ndarray:
+        """Gravity / up vector(s) (3,) or (N, 3) in the camera frame -> R g. A vertical mirror turns it upside down."""
+        g = np.asarray(g, dtype=np.float64)
+        if g.shape[-1:] != (3,):
+            raise ValueError(f"gravity must have shape (3,) or (N, 3), got {g.shape}")
+        return g @ self.R.T
+
+    def apply_pixels(self, uv: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels / 2D keypoints (N, 2) -> (uv' (N, 2), visible (N,)).
+
+        visible: the ray is in front of the new camera and uv' lies inside the canvas.
+        uv' is NaN where the ray is behind the new camera.
+        """
+        p = _points("uv", uv, 2)
+        out, w = apply_homography(self.H, p)
+        front = w > 0
+        out[~front] = np.nan
+        W, Hh = self.dst_size
+        with np.errstate(invalid="ignore"):
+            inside = (out[:, 0] >= -0.5) & (out[:, 0] <= W - 0.5) & (out[:, 1] >= -0.5) & (out[:, 1] <= Hh - 0.5)
+        return out, front & inside
+
+    def apply_boxes2d(self, boxes: Any, clip: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned 2D boxes [u0, v0, u1, v1] (N, 4) -> (boxes', visible).
+
+        A *loose* bound: the box of the four warped corners contains the warped object, but
+        is not its tight box. Prefer :meth:`boxes2d_from_cuboids` when a 3D box exists.
+        """
+        b = _points("boxes", boxes, 4)
+        c = np.stack([b[:, [0, 1]], b[:, [2, 1]], b[:, [2, 3]], b[:, [0, 3]]], 1).reshape(-1, 2)
+        uv, w = apply_homography(self.H, c)
+        uv, w = uv.reshape(-1, 4, 2), w.reshape(-1, 4)
+        front = (w > 0).all(1)
+        out = np.concatenate([uv.min(1), uv.max(1)], 1)
+        out[~front] = np.nan
+        if clip:
+            out = clip_boxes(out, *self.dst_size)
+        visible = front & (out[:, 2] > out[:, 0]) & (out[:, 3] > out[:, 1])
+        return out, visible
+
+    def boxes2d_from_cuboids(self, R_obj: Any, center: Any, size: Any, near: float = 0.05,
+                             clip: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """2D boxes of cuboids *already in the destination frame* (e.g. from :meth:`apply_cuboids`).
+
+        Tight box of the projected corners, with edges clipped at z = ``near`` metres; NaN and
+        ``in_front=False`` where the whole cuboid is behind that plane.
+        """
+        corners = cuboid_corners(_stack("R_obj", R_obj, (3, 3)), _stack("center", center, (3,)),
+                                 _stack("size", size, (3,)))
+        boxes, front = clipped_projection_boxes(self.dst.K, corners, near)
+        if clip:
+            boxes = np.where(front[:, None], clip_boxes(np.nan_to_num(boxes), *self.dst_size), np.nan)
+        return boxes, front
+
+
+# -- factories ----------------------------------------------------------------
+
+def rotation(cam: Camera, yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0,
+             canvas: CanvasPolicy | Camera = "expand", max_canvas: float = 3.0,
+             on_overflow: Overflow = "error", R: Any = None) -> CameraTransform:
+    """Rotate the camera about its optical centre (angles in degrees, SPEC §2 signs).
+
+    +yaw turns right, +pitch tilts up, +roll rolls clockwise (seen from behind). Pass ``R``
+    (a (3,3) point transform in SO(3)) instead of angles to use an explicit rotation.
+    ``canvas``: ``'expand'`` (default; the paper's padding + principal-point realignment),
+    ``'same'`` (K' = K, a crop), ``'valid'`` (no padding), or an explicit destination Camera.
+    """
+    if not isinstance(cam, Camera):
+        raise TypeError(f"cam must be a camrot.Camera, got {type(cam).__name__}")
+    if R is None:
+        for name, v in (("yaw", yaw), ("pitch", pitch), ("roll", roll)):
+            if not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
+                raise ValueError(f"{name} must be a finite angle in degrees, got {v!r}")
+        A = camera_rotation(float(yaw), float(pitch), float(roll))
+    else:
+        A = _as_matrix("R", R, (3, 3))
+        if not is_rotation(A):
+            raise ValueError("R must be a rotation matrix (orthonormal, det +1); use camrot.linear for other maps")
+    return CameraTransform(A, cam, make_canvas(cam, A, canvas, max_canvas, on_overflow))
+
+
+def mirror(cam: Camera, axis: MirrorAxis = "horizontal") -> CameraTransform:
+    """Mirror the image (``np.fliplr`` for 'horizontal', ``np.flipud`` for 'vertical').
+
+    Point transform diag(-1,1,1) / diag(1,-1,1); the new camera has cx' = W-1-cx (or
+    cy' = H-1-cy) and negated skew. A vertical mirror turns gravity upside down.
+    """
+    if not isinstance(cam, Camera):
+        raise TypeError(f"cam must be a camrot.Camera, got {type(cam).__name__}")
+    return CameraTransform(mirror_matrix(axis), cam, mirrored_camera(cam, axis))
+
+
+def linear(cam: Camera, A: Any, canvas: CanvasPolicy | Camera = "expand", max_canvas: float = 3.0,
+           on_overflow: Overflow = "error") -> CameraTransform:
+    """Any invertible linear point transform A about the optical centre (the paper's general linear map).
+
+    Points, pixels and images follow exactly; cuboids are refused unless A is a scaled rotation or reflection.
+    """
+    A = _as_matrix("A", A, (3, 3))
+    if abs(np.linalg.det(A)) < 1e-12:
+        raise ValueError(f"A must be invertible, got {A.tolist()}")
+    return CameraTransform(A, cam, make_canvas(cam, A, canvas, max_canvas, on_overflow))
+
+
+def identity(cam: Camera) -> CameraTransform:
+    """The identity transform on ``cam`` (same camera, same canvas)."""
+    return CameraTransform(np.eye(3), cam, cam)
