@@ -13,6 +13,8 @@ Example:
     >>> bool(np.allclose(T.dst.project(X)[0], uv))
     True
 """
+import logging
+
 from . import geometry, policy
 from .geometry.camera import Camera
 from .policy import RandomCameraRotation, preset
@@ -20,6 +22,7 @@ from .targets import TARGETS, apply_to_sample, register_target
 from .transform import CameraTransform, identity, linear, mirror, rotation
 
 presets = policy
+logging.getLogger(__name__).addHandler(logging.NullHandler())  # quiet library logging
 
 __version__ = "0.1.0"
 

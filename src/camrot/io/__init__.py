@@ -1,0 +1,1 @@
+"""Readers and writers of dataset formats (KITTI, NYU, Omni3D, SUN RGB-D)."""
