@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# The whole test suite on a fresh machine: the core env (numpy 2.x, torch CPU, ray) and the
+# mmdet3d 1.4 env (numpy<2, its own nox session). .ci/run runs exactly this.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PYTHON:-python3}
+VENV=${CAMROT_VENV:-.venv-test}
+[ -x "$VENV/bin/python" ] || "$PY" -m venv "$VENV"
+"$VENV/bin/python" -m pip install -q -U pip
+"$VENV/bin/python" -m pip install -q torch==2.13.0          # local CPU wheel; other versions download GBs
+"$VENV/bin/python" -m pip install -q -e ".[test,torch,ray]" nox
+echo "== core test suite (numpy $("$VENV/bin/python" -c 'import numpy; print(numpy.__version__)'))"
+"$VENV/bin/python" -m pytest -q -p no:cacheprovider
+if [ -f noxfile.py ]; then
+  echo "== mmdet3d 1.4 environment (numpy<2)"
+  "$VENV/bin/nox" -s mmdet3d
+fi
