@@ -90,7 +90,8 @@ def valid_canvas(cam: Camera, A: np.ndarray) -> Camera:
     pairwise vertices).
     """
     q = footprint(cam, A)
-    if np.cross(q[1] - q[0], q[2] - q[1]) < 0:  # make counter-clockwise in (u, v)
+    d1, d2 = q[1] - q[0], q[2] - q[1]
+    if d1[0] * d2[1] - d1[1] * d2[0] < 0:  # make counter-clockwise in (u, v)
         q = q[::-1]
     e = np.roll(q, -1, axis=0) - q
     n = np.stack([e[:, 1], -e[:, 0]], 1)  # outward for the orientation above
