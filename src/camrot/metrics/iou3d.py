@@ -1,0 +1,360 @@
+"""Exact volumetric IoU of oriented cuboids (numpy only, float64).
+
+Algorithm (per pair A, B), see docs/metrics.md:
+
+1. Fit each box as a parallelepiped ``center + E @ (s / 2)``, s in {-1, 1}^3, from its 8 corners
+   in Omni3D / pytorch3d order; corners that are not a parallelepiped in that order, or a box with
+   no volume, raise ``ValueError``.
+2. Map B affinely into A's frame, where A is the unit cube [-1/2, 1/2]^3 (volumes scale by
+   vol(A); convexity and intersections are preserved). This also removes any common offset.
+3. Exact-preserving rejection: bounding spheres, then the 15-axis separating-axis test
+   (IoU = 0); containment of one box in the other (intersection = the smaller box).
+4. Otherwise clip B, a convex polyhedron stored as faces of *unordered directed edges*, by the
+   planes of the unit cube that B crosses (Sutherland-Hodgman per face; the new cap face
+   collects the closing segments, so no vertex ordering is ever needed). Intersection points are
+   computed with a formula symmetric in the two edge ends, so shared vertices stay bitwise equal.
+5. Volume by the divergence theorem: V = 1/6 sum_f q_f . sum_e (a_e x b_e), q_f a point on face f.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..geometry.mirrors import CORNER_SIGNS
+
+__all__ = ["iou3d", "intersection_volume", "box_volume", "fit_boxes", "iou3d_bruteforce"]
+
+#: Relative tolerance on the parallelepiped fit of the 8 corners (residual / largest edge).
+CORNER_RTOL = 1e-3
+#: A box whose smallest thickness is below this fraction of its largest edge is degenerate.
+THICKNESS_RTOL = 1e-9
+#: Classification tolerance in A's unit-cube frame (a vertex this close to a plane is "on" it).
+_TOL = 1e-12
+
+_POS = [np.flatnonzero(CORNER_SIGNS[:, j] > 0) for j in range(3)]
+_NEG = [np.flatnonzero(CORNER_SIGNS[:, j] < 0) for j in range(3)]
+# Face loops in corner signs: face (+/-) j, CCW about +e_j x ... for det(E) > 0 (outward normal).
+_FACE_LOOPS = []
+for _j in range(3):
+    _p, _q = (_j + 1) % 3, (_j + 2) % 3
+    for _sj in (1.0, -1.0):
+        loop = []
+        for sp, sq in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+            s = np.zeros(3)
+            s[_j], s[_p], s[_q] = _sj, sp, sq
+            loop.append(s)
+        if _sj < 0:
+            loop = loop[::-1]
+        _FACE_LOOPS.append(np.array(loop))
+_FACE_LOOPS_ARR = np.stack(_FACE_LOOPS)                 # (6 faces, 4 vertices, 3 signs)
+_FACE_NORMAL_SIGNS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+
+
+def fit_boxes(corners: Any, name: str = "corners") -> tuple[np.ndarray, np.ndarray]:
+    """Fit parallelepipeds to (N, 8, 3) corners in Omni3D order.
+
+    Returns ``center`` (N, 3) and ``E`` (N, 3, 3) whose columns are the full edge vectors along
+    the object's x, y, z axes (corner i = center + E @ CORNER_SIGNS[i] / 2). Raises ``ValueError``
+    for non-finite input, corners that do not form a parallelepiped in that order, or boxes with
+    (near) zero volume.
+    """
+    c = np.asarray(corners, dtype=np.float64)
+    if c.ndim != 3 or c.shape[1:] != (8, 3):
+        raise ValueError(f"{name} must have shape (N, 8, 3), got {c.shape}")
+    if not np.isfinite(c).all():
+        bad = np.flatnonzero(~np.isfinite(c).all(axis=(1, 2)))
+        raise ValueError(f"{name}: boxes {bad[:10].tolist()} have non-finite corners")
+    center = c.mean(axis=1)
+    E = np.stack([(c[:, _POS[j]].sum(1) - c[:, _NEG[j]].sum(1)) / 4.0 for j in range(3)], axis=-1)
+    if len(c) == 0:
+        return center, E
+    recon = center[:, None, :] + 0.5 * np.einsum("nij,kj->nki", E, CORNER_SIGNS)
+    resid = np.linalg.norm(recon - c, axis=-1).max(axis=1)
+    lengths = np.linalg.norm(E, axis=1)                  # (N, 3) edge lengths
+    scale = lengths.max(axis=1)
+    bad = np.flatnonzero(~(resid <= CORNER_RTOL * scale))
+    if len(bad):
+        raise ValueError(
+            f"{name}: boxes {bad[:10].tolist()} do not form a cuboid in Omni3D/pytorch3d corner order "
+            f"(fit residual {resid[bad[0]]:.3g} vs largest edge {scale[bad[0]]:.3g}); "
+            "expected v0(-,-,-) v1(+,-,-) v2(+,+,-) v3(-,+,-) v4(-,-,+) v5(+,-,+) v6(+,+,+) v7(-,+,+)")
+    vol = np.abs(np.linalg.det(E))
+    # thickness along axis j = volume / area of the face spanned by the other two edges
+    areas = np.stack([np.linalg.norm(np.cross(E[:, :, (j + 1) % 3], E[:, :, (j + 2) % 3]), axis=-1)
+                      for j in range(3)], axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        thick = np.where(areas > 0, vol[:, None] / np.where(areas > 0, areas, 1.0), 0.0).min(axis=1)
+    bad = np.flatnonzero(~(thick > THICKNESS_RTOL * scale))
+    if len(bad):
+        raise ValueError(f"{name}: boxes {bad[:10].tolist()} are degenerate (zero volume: smallest thickness "
+                         f"{thick[bad[0]]:.3g} for largest edge {scale[bad[0]]:.3g})")
+    return center, E
+
+
+def box_volume(corners: Any) -> np.ndarray:
+    """Volumes (N,) of (N, 8, 3) boxes (Omni3D corner order)."""
+    _, E = fit_boxes(corners)
+    return np.abs(np.linalg.det(E))
+
+
+def _clip_volume(cb: np.ndarray, EB: np.ndarray) -> np.ndarray:
+    """Volume of (unit cube [-1/2,1/2]^3) ∩ B for parallelepipeds B = (cb (P,3), EB (P,3,3))."""
+    P = len(cb)
+    out = np.zeros(P)
+    if P == 0:
+        return out
+    # which cube planes B crosses: plane (axis i, sign s) cuts B iff max over B of s*u_i > 1/2
+    half_ext = 0.5 * np.abs(EB).sum(axis=2)              # (P, 3) half extent of B along cube axes
+    need = np.concatenate([(cb + half_ext) > 0.5 + _TOL, (half_ext - cb) > 0.5 + _TOL], axis=1)  # (P, 6)
+    nplanes = need.sum(axis=1)
+    # pairs with more planes first, so that the pairs still active at step k are a leading slice
+    perm = np.argsort(-nplanes, kind="stable")
+    cb, EB, need, nplanes = cb[perm], EB[perm], need[perm], nplanes[perm]
+    order = np.argsort(~need, axis=1, kind="stable")     # needed planes first, per pair
+    ax_list = np.tile(np.arange(3), 2)[order]            # (P, 6) plane axis
+    sg_list = np.repeat([1.0, -1.0], 3)[order]           # (P, 6) plane sign: s * u_i <= 1/2
+
+    # B as faces of unordered directed edges, coordinate-major: Ea/Eb (3, P, 12 faces, 12 slots)
+    verts = cb[:, None, None, :] + 0.5 * np.einsum("pij,fkj->pfki", EB, _FACE_LOOPS_ARR)  # (P,6,4,3)
+    flip = np.linalg.det(EB) < 0                         # mirrored corner order: reverse orientation
+    nxt = np.roll(verts, -1, axis=2)
+    start = np.where(flip[:, None, None, None], nxt, verts)
+    stop = np.where(flip[:, None, None, None], verts, nxt)
+    Ea = np.zeros((3, P, 12, 12))
+    Eb = np.zeros((3, P, 12, 12))
+    Ea[:, :, :6, :4] = np.moveaxis(start, -1, 0)
+    Eb[:, :, :6, :4] = np.moveaxis(stop, -1, 0)
+    Q = np.zeros((3, P, 12))                             # a point on each face's plane
+    Q[:, :, :6] = np.moveaxis(cb[:, None, :] + 0.5 * np.einsum("pij,fj->pfi", EB, _FACE_NORMAL_SIGNS), -1, 0)
+
+    for k in range(6):
+        cnt = int((nplanes > k).sum())
+        if cnt == 0:
+            break
+        n = 6 + k
+        a = Ea[:, :cnt, :n, :n]                          # views
+        b = Eb[:, :cnt, :n, :n]
+        ax = ax_list[:cnt, k][None, :, None, None]
+        sg = sg_list[:cnt, k][:, None, None]
+        da = np.take_along_axis(a, ax, axis=0)[0]
+        da *= sg
+        da -= 0.5                                        # signed distance, > 0 outside
+        db = np.take_along_axis(b, ax, axis=0)[0]
+        db *= sg
+        db -= 0.5
+        ina = da <= _TOL
+        inb = db <= _TOL
+        cross = ina != inb
+        den = db - da
+        den[~cross] = np.inf
+        r = 1.0 / den                                    # 0 where the edge does not cross
+        ina_f = ina.astype(np.float64)
+        inb_f = inb.astype(np.float64)
+        xe = np.empty((3, cnt, n))
+        ye = np.empty((3, cnt, n))
+        out_a = ~ina
+        out_b = ~inb
+        for c in range(3):
+            X = db * a[c]
+            X -= da * b[c]
+            X *= r                                       # symmetric in (a, b): shared vertices agree
+            xe[c] = np.einsum("pfs,pfs->pf", X, ina_f)   # exit point (a in, b out)
+            ye[c] = np.einsum("pfs,pfs->pf", X, inb_f)   # entry point (a out, b in)
+            np.copyto(a[c], X, where=out_a)              # X, or 0 when both ends are out
+            np.copyto(b[c], X, where=out_b)
+        Ea[:, :cnt, :n, n] = xe                          # closing segment exit -> entry
+        Eb[:, :cnt, :n, n] = ye
+        Ea[:, :cnt, n, :n] = ye                          # the cap: reversed closing segments
+        Eb[:, :cnt, n, :n] = xe
+        qc = np.zeros((3, cnt))
+        qc[ax_list[:cnt, k], np.arange(cnt)] = 0.5 * sg_list[:cnt, k]
+        Q[:, :cnt, n] = qc
+
+    def dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return np.einsum("pfs,pfs->pf", u, v)
+    Sx = dot(Ea[1], Eb[2]) - dot(Ea[2], Eb[1])
+    Sy = dot(Ea[2], Eb[0]) - dot(Ea[0], Eb[2])
+    Sz = dot(Ea[0], Eb[1]) - dot(Ea[1], Eb[0])
+    vol = (Q[0] * Sx + Q[1] * Sy + Q[2] * Sz).sum(axis=1) / 6.0
+    out[perm] = np.maximum(vol, 0.0)
+    return out
+
+
+def _pair_volumes(ca: np.ndarray, EA: np.ndarray, cb: np.ndarray, EB: np.ndarray,
+                  chunk: int = 2048) -> np.ndarray:
+    """Intersection volume / vol(A) for aligned pairs (P,) after the affine map to A's frame."""
+    P = len(ca)
+    res = np.zeros(P)
+    if P == 0:
+        return res
+    EAinv = np.linalg.inv(EA)
+    cbu = np.einsum("pij,pj->pi", EAinv, cb - ca)        # B's centre in A's unit-cube frame
+    EBu = EAinv @ EB                                     # B's edges in that frame
+    volB = np.abs(np.linalg.det(EBu))                    # vol(B) / vol(A)
+
+    # separating-axis test (exact for convex polyhedra), in the unit-cube frame
+    hb = 0.5 * np.abs(EBu).sum(axis=2)
+    sep = (np.abs(cbu) >= 0.5 + hb).any(axis=1)          # A's face normals
+    nB = np.stack([np.cross(EBu[:, :, (j + 1) % 3], EBu[:, :, (j + 2) % 3]) for j in range(3)], axis=1)
+    eyeA = np.eye(3)
+    axes = [nB]
+    axes.append(np.cross(eyeA[None, :, None, :], np.swapaxes(EBu, 1, 2)[:, None, :, :]).reshape(P, 9, 3))
+    axes = np.concatenate(axes, axis=1)                  # (P, 12, 3)
+    ra = 0.5 * np.abs(axes).sum(axis=2)                  # unit cube projection radius
+    rb = 0.5 * np.abs(np.einsum("pkc,pcj->pkj", axes, EBu)).sum(axis=2)
+    dist = np.abs(np.einsum("pkc,pc->pk", axes, cbu))
+    norm = np.linalg.norm(axes, axis=2)
+    valid = norm > 1e-9 * (1.0 + np.linalg.norm(EBu, axis=(1, 2)))[:, None]
+    sep |= (valid & (dist >= ra + rb)).any(axis=1)
+
+    # containment: B inside the cube, or the cube inside B
+    b_in_a = (np.abs(cbu) + hb <= 0.5 + _TOL).all(axis=1)
+    EBinv = np.linalg.inv(EBu)
+    ha = 0.5 * np.abs(EBinv).sum(axis=2)                 # cube's half extent in B's unit frame
+    cau = np.einsum("pij,pj->pi", EBinv, -cbu)
+    a_in_b = (np.abs(cau) + ha <= 0.5 + _TOL).all(axis=1)
+    res[b_in_a] = volB[b_in_a]
+    res[a_in_b & ~b_in_a] = 1.0
+    todo = np.flatnonzero(~sep & ~b_in_a & ~a_in_b)
+    for s in range(0, len(todo), chunk):
+        ii = todo[s:s + chunk]
+        res[ii] = _clip_volume(cbu[ii], EBu[ii])
+    res[sep] = 0.0
+    return np.minimum(res, np.minimum(volB, 1.0))
+
+
+def _pairwise(corners_a: Any, corners_b: Any, aligned: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ca, EA = fit_boxes(corners_a, "corners_a")
+    cb, EB = fit_boxes(corners_b, "corners_b")
+    if aligned and len(ca) != len(cb):
+        raise ValueError(f"aligned=True needs as many boxes in a and b, got {len(ca)} and {len(cb)}")
+    # common offset: work near the origin (float64)
+    if len(ca) + len(cb):
+        off = np.concatenate([ca, cb]).mean(axis=0)
+        ca, cb = ca - off, cb - off
+    va = np.abs(np.linalg.det(EA)) if len(EA) else np.zeros(0)
+    vb = np.abs(np.linalg.det(EB)) if len(EB) else np.zeros(0)
+    if aligned:
+        ia = ib = np.arange(len(ca))
+        shape: tuple[int, ...] = (len(ca),)
+        cand = np.ones(len(ca), dtype=bool)
+    else:
+        ia, ib = np.meshgrid(np.arange(len(ca)), np.arange(len(cb)), indexing="ij")
+        ia, ib = ia.ravel(), ib.ravel()
+        shape = (len(ca), len(cb))
+        # bounding spheres (circumradius of a parallelepiped = 1/2 max |E s|)
+        def radius(E: np.ndarray) -> np.ndarray:
+            return 0.5 * np.linalg.norm(np.einsum("nij,kj->nki", E, CORNER_SIGNS), axis=2).max(axis=1)
+        ra, rb = (radius(EA), radius(EB)) if len(ia) else (np.zeros(0), np.zeros(0))
+        d2 = ((ca[:, None, :] - cb[None, :, :]) ** 2).sum(-1).ravel() if len(ia) else np.zeros(0)
+        cand = d2 < (ra[ia] + rb[ib]) ** 2
+    inter = np.zeros(len(ia))
+    ci = np.flatnonzero(cand)
+    rel = _pair_volumes(ca[ia[ci]], EA[ia[ci]], cb[ib[ci]], EB[ib[ci]])
+    inter[ci] = rel * va[ia[ci]]
+    return inter.reshape(shape), va[ia].reshape(shape), vb[ib].reshape(shape)
+
+
+def intersection_volume(corners_a: Any, corners_b: Any, aligned: bool = False) -> np.ndarray:
+    """Exact intersection volumes of oriented boxes: (N,8,3),(M,8,3) -> (N,M) (or (N,) if aligned)."""
+    return _pairwise(corners_a, corners_b, aligned)[0]
+
+
+def iou3d(corners_a: Any, corners_b: Any, aligned: bool = False) -> np.ndarray:
+    """Exact 3D IoU of oriented cuboids, pairwise.
+
+    Args:
+        corners_a: (N, 8, 3) corners in Omni3D / pytorch3d order
+            (v0(-,-,-) v1(+,-,-) v2(+,+,-) v3(-,+,-) v4(-,-,+) v5(+,-,+) v6(+,+,+) v7(-,+,+)
+            in the box's local x, y, z). Any float dtype; computed in float64.
+        corners_b: (M, 8, 3), same convention.
+        aligned: if True, N == M and the IoU of pair (i, i) is returned, shape (N,).
+
+    Returns:
+        (N, M) float64 IoU in [0, 1]: exact up to float64 rounding (identical boxes give 1 to
+        about 1e-15). Independent of translation, common rotation and uniform scale.
+
+    Raises:
+        ValueError: wrong shape, non-finite corners, corners that are not a cuboid in that order,
+            or a degenerate (zero-volume) box.
+    """
+    inter, va, vb = _pairwise(corners_a, corners_b, aligned)
+    union = va + vb - inter
+    with np.errstate(divide="ignore", invalid="ignore"):
+        iou = np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
+    return np.clip(iou, 0.0, 1.0)
+
+
+# ----------------------------------------------------------------------------------------------
+# Brute-force reference (slow, per pair): enumerate the vertices of the 12 half-spaces.
+
+def _halfspaces(c: np.ndarray, E: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Outward unit normals (6,3) and offsets (6,) of a parallelepiped: n . x <= d."""
+    ns, ds = [], []
+    for j in range(3):
+        n = np.cross(E[:, (j + 1) % 3], E[:, (j + 2) % 3])
+        n = n / np.linalg.norm(n)
+        if n @ E[:, j] < 0:
+            n = -n
+        for s in (1.0, -1.0):
+            ns.append(s * n)
+            ds.append(s * n @ (c + s * 0.5 * E[:, j]))
+    return np.array(ns), np.array(ds)
+
+
+def _polytope_volume(N: np.ndarray, D: np.ndarray, tol: float) -> float:
+    """Volume of {x : N x <= D} (bounded) by vertex enumeration and per-face polygons."""
+    m = len(N)
+    tri = np.array([(i, j, k) for i in range(m) for j in range(i + 1, m) for k in range(j + 1, m)])
+    A = N[tri]                                           # (T, 3, 3)
+    det = np.linalg.det(A)
+    ok = np.abs(det) > 1e-12
+    if not ok.any():
+        return 0.0
+    X = np.linalg.solve(A[ok], D[tri[ok]][..., None])[..., 0]
+    feas = (X @ N.T <= D + tol).all(axis=1)
+    X = X[feas]
+    if len(X) < 4:
+        return 0.0
+    centroid = X.mean(axis=0)
+    vol = 0.0
+    for f in range(m):
+        on = np.abs(X @ N[f] - D[f]) <= tol
+        P = X[on]
+        if len(P) < 3:
+            continue
+        n = N[f]
+        u = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])
+        u /= np.linalg.norm(u)
+        v = np.cross(n, u)
+        pc = P.mean(axis=0)
+        ang = np.arctan2((P - pc) @ v, (P - pc) @ u)
+        P = P[np.argsort(ang)]
+        x, y = (P - pc) @ u, (P - pc) @ v
+        area = 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+        vol += (D[f] - n @ centroid) * area / 3.0
+    return float(vol)
+
+
+def iou3d_bruteforce(corners_a: Any, corners_b: Any) -> np.ndarray:
+    """Slow reference IoU (N, M): per pair, vertex enumeration of the 12 half-spaces.
+
+    Independent of the clipping code path (shares only the corner fit); used as the benchmark
+    baseline and as a test oracle.
+    """
+    ca, EA = fit_boxes(corners_a, "corners_a")
+    cb, EB = fit_boxes(corners_b, "corners_b")
+    out = np.zeros((len(ca), len(cb)))
+    for i in range(len(ca)):
+        va = abs(np.linalg.det(EA[i]))
+        for j in range(len(cb)):
+            vb = abs(np.linalg.det(EB[j]))
+            off = ca[i]
+            scale = max(np.linalg.norm(EA[i], axis=0).max(), np.linalg.norm(EB[j], axis=0).max())
+            na, da = _halfspaces((ca[i] - off) / scale, EA[i] / scale)
+            nb, db = _halfspaces((cb[j] - off) / scale, EB[j] / scale)
+            inter = _polytope_volume(np.vstack([na, nb]), np.concatenate([da, db]), 1e-9) * scale ** 3
+            inter = min(max(inter, 0.0), va, vb)
+            out[i, j] = inter / (va + vb - inter)
+    return out

@@ -1,0 +1,160 @@
+"""Pose errors of matched cuboid pairs (TRANS, ROT, SIZE, GRAV, HEAD), numpy only.
+
+Definitions (docs/metrics.md has the full text). A cuboid is (R (3,3) object->camera, centre (3,)
+in metres, size (3,) full side lengths in metres along the object's x, y, z). For every matched
+pair (pred, gt):
+
+- TRANS [cm] = 100 * ||c_pred - c_gt||.
+- ROT [deg] = geodesic angle of R_pred^T R_gt = arccos((trace - 1) / 2).
+  ROT_sym [deg] = min over the box's four proper 180-degree symmetries S in
+  {I, Rx(pi), Ry(pi), Rz(pi)} of the angle of R_pred^T R_gt S.
+- SIZE [cm] = 100 * mean_j |s_pred_j - s_gt_j| (same axis order in both).
+- GRAV [deg] = angle between the predicted and true gravity axes, the object-frame axis
+  ``convention.gravity_axis`` mapped to the camera frame (column of R). Directed by default;
+  ``directed=False`` treats the axis as a line (min(theta, 180 - theta)).
+  5GRAV = percentage of pairs with GRAV < 5.
+- HEAD [deg] = |yaw| about gravity between predicted and true heading axes
+  (object axis ``convention.heading_axis``): both are projected onto the plane orthogonal to the
+  gravity direction g (the true object's gravity axis unless a per-pair camera-frame ``gravity``
+  is given) and the unsigned angle between the projections is taken, in [0, 180].
+  ``heading_symmetric=True`` folds it to [0, 90] (front/back of a box indistinguishable).
+  10HEAD = percentage of pairs with HEAD < 10.
+
+OmniNOCS has not published its evaluation code; its objects are z-up, Omni3D boxes have
+y = height. Pick the axes with :class:`AxisConvention` (``OMNI3D`` or ``OMNINOCS``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["AxisConvention", "OMNI3D", "OMNINOCS", "trans_error", "rot_error", "rot_error_symmetric",
+           "size_error", "gravity_error", "heading_error", "pose_errors", "summarize_pose_errors",
+           "BOX_SYMMETRIES"]
+
+
+@dataclass(frozen=True)
+class AxisConvention:
+    """Which object-frame axes are gravity (up/down) and heading (front)."""
+    gravity_axis: int = 1
+    heading_axis: int = 0
+
+    def __post_init__(self) -> None:
+        if {self.gravity_axis, self.heading_axis} - {0, 1, 2} or self.gravity_axis == self.heading_axis:
+            raise ValueError(f"axes must be two different indices in 0..2, got {self}")
+
+
+#: Omni3D / Cube R-CNN: object x = length (heading), y = height (gravity), z = width.
+OMNI3D = AxisConvention(gravity_axis=1, heading_axis=0)
+#: OmniNOCS / NOCS-style canonical frames: z up, x front.
+OMNINOCS = AxisConvention(gravity_axis=2, heading_axis=0)
+
+#: The proper 180-degree symmetries of a box with three different side lengths.
+BOX_SYMMETRIES = np.stack([np.eye(3), np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1])])
+
+
+def _mats(R: Any, name: str) -> np.ndarray:
+    R = np.asarray(R, dtype=np.float64)
+    if R.ndim == 2:
+        R = R[None]
+    if R.ndim != 3 or R.shape[1:] != (3, 3):
+        raise ValueError(f"{name} must be (N, 3, 3), got {R.shape}")
+    return R
+
+
+def _vecs(x: Any, name: str) -> np.ndarray:
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim == 1:
+        x = x[None]
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise ValueError(f"{name} must be (N, 3), got {x.shape}")
+    return x
+
+
+def _angle_deg(cos: np.ndarray) -> np.ndarray:
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def trans_error(c_pred: Any, c_gt: Any) -> np.ndarray:
+    """Centre distance in cm (N,), centres in metres (N, 3)."""
+    return 100.0 * np.linalg.norm(_vecs(c_pred, "c_pred") - _vecs(c_gt, "c_gt"), axis=1)
+
+
+def rot_error(R_pred: Any, R_gt: Any) -> np.ndarray:
+    """Geodesic angle of R_pred^T R_gt in degrees (N,)."""
+    Rp, Rg = _mats(R_pred, "R_pred"), _mats(R_gt, "R_gt")
+    tr = np.einsum("nij,nij->n", Rp, Rg)                 # trace(Rp^T Rg)
+    return _angle_deg((tr - 1.0) / 2.0)
+
+
+def rot_error_symmetric(R_pred: Any, R_gt: Any, symmetries: np.ndarray = BOX_SYMMETRIES) -> np.ndarray:
+    """min_S angle(R_pred^T R_gt S) in degrees (N,), S over ``symmetries`` (K, 3, 3) (object frame)."""
+    Rg = _mats(R_gt, "R_gt")
+    return np.min([rot_error(R_pred, Rg @ S) for S in np.asarray(symmetries, dtype=np.float64)], axis=0)
+
+
+def size_error(s_pred: Any, s_gt: Any) -> np.ndarray:
+    """Mean absolute side-length error in cm (N,), sizes in metres (N, 3) in the same axis order."""
+    return 100.0 * np.abs(_vecs(s_pred, "s_pred") - _vecs(s_gt, "s_gt")).mean(axis=1)
+
+
+def gravity_error(R_pred: Any, R_gt: Any, convention: AxisConvention = OMNI3D, directed: bool = True) -> np.ndarray:
+    """Angle (deg, (N,)) between predicted and true gravity axes (object axis -> camera frame)."""
+    gp = _mats(R_pred, "R_pred")[:, :, convention.gravity_axis]
+    gg = _mats(R_gt, "R_gt")[:, :, convention.gravity_axis]
+    cos = np.einsum("ni,ni->n", gp, gg) / (np.linalg.norm(gp, axis=1) * np.linalg.norm(gg, axis=1))
+    return _angle_deg(cos if directed else np.abs(cos))
+
+
+def heading_error(R_pred: Any, R_gt: Any, convention: AxisConvention = OMNI3D, gravity: Any = None,
+                  heading_symmetric: bool = False) -> np.ndarray:
+    """Yaw difference (deg, (N,)) about gravity between the predicted and true heading axes.
+
+    ``gravity`` (N, 3) or (3,): camera-frame gravity direction per pair; default: the true object's
+    gravity axis. A heading parallel to gravity has no yaw; such pairs give NaN.
+    """
+    Rp, Rg = _mats(R_pred, "R_pred"), _mats(R_gt, "R_gt")
+    g = Rg[:, :, convention.gravity_axis] if gravity is None else np.broadcast_to(
+        _vecs(gravity, "gravity"), (len(Rg), 3))
+    g = g / np.linalg.norm(g, axis=1, keepdims=True)
+
+    def project(h: np.ndarray) -> np.ndarray:
+        h = h - np.einsum("ni,ni->n", h, g)[:, None] * g
+        nrm = np.linalg.norm(h, axis=1, keepdims=True)
+        return np.where(nrm > 1e-9, h / np.where(nrm > 1e-9, nrm, 1.0), np.nan)
+
+    hp = project(Rp[:, :, convention.heading_axis])
+    hg = project(Rg[:, :, convention.heading_axis])
+    sin = np.einsum("ni,ni->n", np.cross(hg, hp), g)
+    cos = np.einsum("ni,ni->n", hg, hp)
+    ang = np.abs(np.degrees(np.arctan2(sin, cos)))       # [0, 180]
+    return np.minimum(ang, 180.0 - ang) if heading_symmetric else ang
+
+
+def pose_errors(R_pred: Any, c_pred: Any, s_pred: Any, R_gt: Any, c_gt: Any, s_gt: Any,
+                convention: AxisConvention = OMNI3D, gravity: Any = None, directed_gravity: bool = True,
+                heading_symmetric: bool = False) -> dict[str, np.ndarray]:
+    """All per-pair errors: trans_cm, rot_deg, rot_sym_deg, size_cm, grav_deg, head_deg (each (N,))."""
+    return {
+        "trans_cm": trans_error(c_pred, c_gt),
+        "rot_deg": rot_error(R_pred, R_gt),
+        "rot_sym_deg": rot_error_symmetric(R_pred, R_gt),
+        "size_cm": size_error(s_pred, s_gt),
+        "grav_deg": gravity_error(R_pred, R_gt, convention, directed_gravity),
+        "head_deg": heading_error(R_pred, R_gt, convention, gravity, heading_symmetric),
+    }
+
+
+def summarize_pose_errors(errors: dict[str, np.ndarray], iou: Any = None, grav_thresh: float = 5.0,
+                          head_thresh: float = 10.0) -> dict[str, float]:
+    """Means over pairs plus 5GRAV / 10HEAD percentages (and IoU3D x 100 if per-pair ``iou`` given)."""
+    out = {k: float(np.nanmean(v)) if len(v) else float("nan") for k, v in errors.items()}
+    g, h = errors["grav_deg"], errors["head_deg"]
+    out[f"{grav_thresh:g}GRAV"] = float(100.0 * np.mean(g < grav_thresh)) if len(g) else float("nan")
+    out[f"{head_thresh:g}HEAD"] = float(100.0 * np.mean(h < head_thresh)) if len(h) else float("nan")
+    if iou is not None:
+        iou = np.asarray(iou, dtype=np.float64)
+        out["IoU3D"] = float(100.0 * iou.mean()) if len(iou) else float("nan")
+    return out
