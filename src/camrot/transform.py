@@ -160,16 +160,17 @@ class CameraTransform:
 
     def _valued(self, name: str, a: np.ndarray, update: Any, fill: Any) -> np.ndarray:
         a = self._check_dense(name, a)
-        out = self._warp(a, "nearest", fill)
         if self._flip is not None and not self._flip:
-            return out
-        if np.issubdtype(a.dtype, np.integer):
-            v = update(out.astype(np.float32), self._w)
+            return a.copy()
+        integer = np.issubdtype(a.dtype, np.integer)
+        # integer maps are sampled as float32: OpenCV's 1-channel 8U/16U nearest path rounds
+        # coordinates less precisely, and the float32 path picks the same pixels as every other target
+        out = self._warp(a.astype(np.float32) if integer else a, "nearest", fill)
+        w = self._w if out.dtype == np.float32 else self._w.astype(out.dtype)
+        out = update(out, w)
+        if integer:
             info = np.iinfo(a.dtype)
-            out = np.clip(np.rint(v), info.min, info.max).astype(a.dtype)
-        else:
-            w = self._w if a.dtype == np.float32 else self._w.astype(a.dtype)
-            out = update(out, w)
+            out = np.clip(np.rint(out), info.min, info.max).astype(a.dtype)
         behind = cvb.behind_mask(self.H_inv, *self.dst_size)
         if behind is not None:
             out[behind] = fill
