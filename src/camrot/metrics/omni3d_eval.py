@@ -141,12 +141,14 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
         for bname in bins:
             prec, _ = accumulate(evals.get((name, bname), []))
             ap = 100.0 * average_precision(prec)
+            if len(ap) != len(thr):                      # no detections and no gts at all
+                ap = np.full(len(thr), np.nan)
             if bname == "all":
-                row["AP3D"] = float(np.mean(ap)) if len(ap) == len(thr) else float("nan")
+                row["AP3D"] = float(np.mean(ap))
                 for t, v in zip(thr, ap):
                     row[f"AP3D@{int(round(t * 100))}"] = float(v)
             else:
-                row[f"AP3D-{bname}"] = float(np.mean(ap)) if len(ap) == len(thr) else float("nan")
+                row[f"AP3D-{bname}"] = float(np.mean(ap))
         per_cat[name] = row
 
     # one-to-one pairs for pose errors

@@ -5,7 +5,7 @@ in metres, size (3,) full side lengths in metres along the object's x, y, z). Fo
 pair (pred, gt):
 
 - TRANS [cm] = 100 * ||c_pred - c_gt||.
-- ROT [deg] = geodesic angle of R_pred^T R_gt = arccos((trace - 1) / 2).
+- ROT [deg] = geodesic angle of R_pred^T R_gt = arccos((trace - 1) / 2) (evaluated with atan2).
   ROT_sym [deg] = min over the box's four proper 180-degree symmetries S in
   {I, Rx(pi), Ry(pi), Rz(pi)} of the angle of R_pred^T R_gt S.
 - SIZE [cm] = 100 * mean_j |s_pred_j - s_gt_j| (same axis order in both).
@@ -73,20 +73,24 @@ def _vecs(x: Any, name: str) -> np.ndarray:
     return x
 
 
-def _angle_deg(cos: np.ndarray) -> np.ndarray:
-    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
-
-
 def trans_error(c_pred: Any, c_gt: Any) -> np.ndarray:
     """Centre distance in cm (N,), centres in metres (N, 3)."""
     return 100.0 * np.linalg.norm(_vecs(c_pred, "c_pred") - _vecs(c_gt, "c_gt"), axis=1)
 
 
 def rot_error(R_pred: Any, R_gt: Any) -> np.ndarray:
-    """Geodesic angle of R_pred^T R_gt in degrees (N,)."""
+    """Geodesic angle of M = R_pred^T R_gt in degrees (N,), in [0, 180].
+
+    Computed as atan2(|vee(M - M^T)| / 2, (trace M - 1) / 2): equal to arccos((trace - 1) / 2)
+    for rotations, but a slightly non-orthonormal input (e.g. SUN RGB-D's Rtilt rounded to 5
+    digits, ||R^T R - I|| ~ 2.5e-6) does not turn into a spurious 0.13 deg as arccos would.
+    """
     Rp, Rg = _mats(R_pred, "R_pred"), _mats(R_gt, "R_gt")
-    tr = np.einsum("nij,nij->n", Rp, Rg)                 # trace(Rp^T Rg)
-    return _angle_deg((tr - 1.0) / 2.0)
+    M = np.einsum("nji,njk->nik", Rp, Rg)
+    cos = (np.trace(M, axis1=1, axis2=2) - 1.0) / 2.0
+    vee = np.stack([M[:, 2, 1] - M[:, 1, 2], M[:, 0, 2] - M[:, 2, 0], M[:, 1, 0] - M[:, 0, 1]], axis=1)
+    sin = np.linalg.norm(vee, axis=1) / 2.0
+    return np.degrees(np.arctan2(sin, cos))
 
 
 def rot_error_symmetric(R_pred: Any, R_gt: Any, symmetries: np.ndarray = BOX_SYMMETRIES) -> np.ndarray:
@@ -104,8 +108,9 @@ def gravity_error(R_pred: Any, R_gt: Any, convention: AxisConvention = OMNI3D, d
     """Angle (deg, (N,)) between predicted and true gravity axes (object axis -> camera frame)."""
     gp = _mats(R_pred, "R_pred")[:, :, convention.gravity_axis]
     gg = _mats(R_gt, "R_gt")[:, :, convention.gravity_axis]
-    cos = np.einsum("ni,ni->n", gp, gg) / (np.linalg.norm(gp, axis=1) * np.linalg.norm(gg, axis=1))
-    return _angle_deg(cos if directed else np.abs(cos))
+    cos = np.einsum("ni,ni->n", gp, gg)
+    sin = np.linalg.norm(np.cross(gp, gg), axis=1)
+    return np.degrees(np.arctan2(sin, cos if directed else np.abs(cos)))
 
 
 def heading_error(R_pred: Any, R_gt: Any, convention: AxisConvention = OMNI3D, gravity: Any = None,

@@ -1,0 +1,269 @@
+"""Exact IoU3D against independent oracles: shapely (BEV x height), scipy half-space intersection
++ convex hull, Monte-Carlo; invariances and edge cases (hypothesis)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from camrot.geometry.cuboids import cuboid_corners
+from camrot.metrics.iou3d import box_volume, intersection_volume, iou3d, iou3d_bruteforce
+
+shapely = pytest.importorskip("shapely")
+from shapely.geometry import Polygon  # noqa: E402
+
+spatial = pytest.importorskip("scipy.spatial")
+from scipy.optimize import linprog  # noqa: E402
+from scipy.spatial import ConvexHull, HalfspaceIntersection  # noqa: E402
+from scipy.spatial.transform import Rotation  # noqa: E402
+
+
+def boxes(R, c, e):
+    return cuboid_corners(np.asarray(R, float), np.asarray(c, float), np.asarray(e, float))
+
+
+def rot_y(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def random_boxes(rng, n, spread=1.0, size=(0.3, 2.0)):
+    R = Rotation.random(n, random_state=int(rng.integers(1 << 31))).as_matrix()
+    return boxes(R, rng.uniform(-spread, spread, (n, 3)), rng.uniform(*size, (n, 3)))
+
+
+# ---- oracles -----------------------------------------------------------------------------
+
+def halfspaces(corners):
+    """scipy-style half-spaces [n, -d] (n.x - d <= 0) from the 6 faces of a box (by its hull)."""
+    hull = ConvexHull(corners)
+    eq = np.unique(np.round(hull.equations, 12), axis=0)
+    return eq
+
+
+def scipy_iou(ca, cb):
+    H = np.vstack([halfspaces(ca), halfspaces(cb)])
+    # Chebyshev centre: max r s.t. n.x + r ||n|| <= -offset
+    norm = np.linalg.norm(H[:, :3], axis=1)
+    res = linprog(c=[0, 0, 0, -1], A_ub=np.c_[H[:, :3], norm], b_ub=-H[:, 3],
+                  bounds=[(None, None)] * 3 + [(0, None)])
+    va, vb = ConvexHull(ca).volume, ConvexHull(cb).volume
+    if not res.success or res.x[3] < 1e-9:
+        return 0.0
+    hs = HalfspaceIntersection(H, res.x[:3])
+    inter = ConvexHull(hs.intersections).volume
+    return inter / (va + vb - inter)
+
+
+def shapely_iou_yaw(ca, cb):
+    """Boxes rotated about camera y only: BEV polygon (x, z) intersection x y-overlap."""
+    def poly(c):
+        return Polygon(c[[0, 1, 5, 4]][:, [0, 2]])       # y = -H/2 face, in (x, z)
+    inter2d = poly(ca).intersection(poly(cb)).area
+    h = max(0.0, min(ca[:, 1].max(), cb[:, 1].max()) - max(ca[:, 1].min(), cb[:, 1].min()))
+    inter = inter2d * h
+    va = poly(ca).area * np.ptp(ca[:, 1])
+    vb = poly(cb).area * np.ptp(cb[:, 1])
+    return inter / (va + vb - inter)
+
+
+def monte_carlo_iou(ca, cb, rng, n=2_000_000):
+    lo = np.minimum(ca.min(0), cb.min(0))
+    hi = np.maximum(ca.max(0), cb.max(0))
+    P = rng.uniform(lo, hi, (n, 3))
+
+    def inside(c, P):
+        o = c[0]
+        E = np.stack([c[1] - o, c[3] - o, c[4] - o], 1)
+        u = np.linalg.solve(E, (P - o).T).T
+        return ((u >= 0) & (u <= 1)).all(1)
+    ia, ib = inside(ca, P), inside(cb, P)
+    return (ia & ib).sum() / (ia | ib).sum()
+
+
+# ---- oracle comparisons ------------------------------------------------------------------
+
+def test_yaw_only_matches_shapely():
+    rng = np.random.default_rng(1)
+    n = 40
+    A = boxes([rot_y(a) for a in rng.uniform(-np.pi, np.pi, n)], rng.uniform(-0.7, 0.7, (n, 3)),
+              rng.uniform(0.5, 2.0, (n, 3)))
+    B = boxes([rot_y(a) for a in rng.uniform(-np.pi, np.pi, n)], rng.uniform(-0.7, 0.7, (n, 3)),
+              rng.uniform(0.5, 2.0, (n, 3)))
+    got = iou3d(A, B)
+    want = np.array([[shapely_iou_yaw(a, b) for b in B] for a in A])
+    assert (want > 0).mean() > 0.5
+    np.testing.assert_allclose(got, want, atol=1e-9)
+
+
+def test_general_rotations_match_scipy_halfspace_hull():
+    rng = np.random.default_rng(2)
+    A, B = random_boxes(rng, 25), random_boxes(rng, 25)
+    got = iou3d(A, B)
+    want = np.array([[scipy_iou(a, b) for b in B] for a in A])
+    assert (want > 0).mean() > 0.5
+    np.testing.assert_allclose(got, want, atol=1e-7)
+
+
+def test_general_rotations_match_monte_carlo():
+    rng = np.random.default_rng(3)
+    A, B = random_boxes(rng, 6, spread=0.3), random_boxes(rng, 6, spread=0.3)
+    got = iou3d(A, B, aligned=True)
+    for i in range(6):
+        mc = monte_carlo_iou(A[i], B[i], rng)
+        assert got[i] > 0.05
+        assert abs(got[i] - mc) <= 0.01 * mc, (i, got[i], mc)
+
+
+def test_matches_own_bruteforce_reference():
+    rng = np.random.default_rng(4)
+    A, B = random_boxes(rng, 20), random_boxes(rng, 30)
+    np.testing.assert_allclose(iou3d(A, B), iou3d_bruteforce(A, B), atol=1e-9)
+
+
+def test_real_omni3d_boxes(camrot_data):
+    gt = json.loads((camrot_data / "omni3d_sunrgbd" / "omni3d_sunrgbd.json").read_text())
+    C = np.array([a["bbox3D_cam"] for a in gt["annotations"]])
+    got = iou3d(C, C)
+    np.testing.assert_allclose(np.diag(got), 1.0, atol=1e-9)
+    shifted = C + np.array([0.1, -0.05, 0.2])
+    want = np.array([[scipy_iou(a, b) for b in shifted] for a in C])
+    np.testing.assert_allclose(iou3d(C, shifted), want, atol=1e-7)
+
+
+def test_against_pytorch3d_if_available():
+    ops = pytest.importorskip("pytorch3d.ops")
+    torch = pytest.importorskip("torch")
+    rng = np.random.default_rng(5)
+    A, B = random_boxes(rng, 20), random_boxes(rng, 20)
+    _, iou_p3d = ops.box3d_overlap(torch.tensor(A, dtype=torch.float32), torch.tensor(B, dtype=torch.float32))
+    np.testing.assert_allclose(iou3d(A, B), iou_p3d.numpy(), atol=1e-3)   # pytorch3d works in float32
+
+
+# ---- analytic cases ----------------------------------------------------------------------
+
+UNIT = boxes(np.eye(3)[None], np.zeros((1, 3)), np.ones((1, 3)))
+
+
+def test_identical_nested_touching_disjoint():
+    big = boxes(np.eye(3)[None], np.zeros((1, 3)), [[2.0, 2.0, 2.0]])
+    assert abs(iou3d(UNIT, UNIT)[0, 0] - 1.0) < 1e-12
+    assert abs(iou3d(UNIT, big)[0, 0] - 1 / 8) < 1e-12            # nested
+    R = Rotation.from_euler("xyz", [10, 20, 30], degrees=True).as_matrix()
+    inner = boxes(R[None], [[0.1, 0, 0]], [[0.5, 0.4, 0.3]])
+    assert abs(iou3d(inner, big)[0, 0] - 0.06 / 8) < 1e-12         # rotated, nested
+    touch = boxes(np.eye(3)[None], [[1.0, 0.3, -0.2]], np.ones((1, 3)))
+    assert iou3d(UNIT, touch)[0, 0] == 0.0                          # face contact
+    edge = boxes(np.eye(3)[None], [[1.0, 1.0, 0.0]], np.ones((1, 3)))
+    assert iou3d(UNIT, edge)[0, 0] == 0.0                           # edge contact
+    far = boxes(np.eye(3)[None], [[5.0, 0, 0]], np.ones((1, 3)))
+    assert iou3d(UNIT, far)[0, 0] == 0.0
+
+
+def test_coplanar_faces():
+    half = boxes(np.eye(3)[None], [[0.5, 0, 0]], np.ones((1, 3)))   # shares 4 face planes
+    assert abs(iou3d(UNIT, half)[0, 0] - 1 / 3) < 1e-12
+    quarter = boxes(np.eye(3)[None], [[0.5, 0.5, 0]], np.ones((1, 3)))
+    assert abs(iou3d(UNIT, quarter)[0, 0] - 0.25 / 1.75) < 1e-12
+    flush = boxes(np.eye(3)[None], [[0.25, 0, 0]], [[0.5, 1.0, 1.0]])  # inside, sharing 5 faces
+    assert abs(iou3d(UNIT, flush)[0, 0] - 0.5) < 1e-12
+    # rotated 90 degrees about y: the same set of points
+    R90 = boxes(rot_y(np.pi / 2)[None], np.zeros((1, 3)), np.ones((1, 3)))
+    assert abs(iou3d(UNIT, R90)[0, 0] - 1.0) < 1e-12
+
+
+def test_rotated_45_about_y():
+    # unit cube vs itself turned 45 deg about y: BEV octagon area 2(sqrt2 - 1), height 1
+    B = boxes(rot_y(np.pi / 4)[None], np.zeros((1, 3)), np.ones((1, 3)))
+    inter = 2 * (np.sqrt(2) - 1)
+    assert abs(iou3d(UNIT, B)[0, 0] - inter / (2 - inter)) < 1e-12
+
+
+def test_mirrored_corner_order_same_set():
+    # corners listed for a left-handed frame (det < 0) describe the same box
+    rng = np.random.default_rng(6)
+    A, B = random_boxes(rng, 10, 0.5), random_boxes(rng, 10, 0.5)
+    M = np.diag([1.0, 1.0, -1.0])
+    Bm = B[:, [4, 5, 6, 7, 0, 1, 2, 3]]                              # z-reversed order: same corners
+    del M
+    np.testing.assert_allclose(iou3d(A, Bm), iou3d(A, B), atol=1e-12)
+
+
+def test_shapes_volumes_and_empty():
+    rng = np.random.default_rng(7)
+    A, B = random_boxes(rng, 3), random_boxes(rng, 5)
+    assert iou3d(A, B).shape == (3, 5)
+    assert iou3d(A, B[:3], aligned=True).shape == (3,)
+    assert iou3d(A[:0], B).shape == (0, 5)
+    assert iou3d(A, B[:0]).shape == (3, 0)
+    e = rng.uniform(0.5, 2, (4, 3))
+    np.testing.assert_allclose(box_volume(boxes(np.repeat(np.eye(3)[None], 4, 0), np.zeros((4, 3)), e)),
+                               e.prod(1), rtol=1e-12)
+    np.testing.assert_allclose(intersection_volume(UNIT, UNIT), [[1.0]], rtol=1e-12)
+
+
+def test_errors():
+    with pytest.raises(ValueError, match="shape"):
+        iou3d(np.zeros((2, 4, 3)), UNIT)
+    flat = boxes(np.eye(3)[None], np.zeros((1, 3)), [[1.0, 0.0, 1.0]])
+    with pytest.raises(ValueError, match="degenerate"):
+        iou3d(flat, UNIT)
+    with pytest.raises(ValueError, match="corner order"):
+        iou3d(UNIT[:, [0, 1, 3, 2, 4, 5, 7, 6]], UNIT)                # KITTI-like swap
+    bad = UNIT.copy()
+    bad[0, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        iou3d(bad, UNIT)
+    with pytest.raises(ValueError, match="aligned"):
+        iou3d(UNIT, np.concatenate([UNIT, UNIT]), aligned=True)
+
+
+def test_large_offset_and_float32():
+    rng = np.random.default_rng(8)
+    A, B = random_boxes(rng, 8, 0.5), random_boxes(rng, 8, 0.5)
+    ref = iou3d(A, B)
+    off = np.array([1e4, -3e3, 5e3])
+    np.testing.assert_allclose(iou3d(A + off, B + off), ref, atol=1e-9)
+    np.testing.assert_allclose(np.diag(iou3d(A + off, A + off)), 1.0, atol=1e-9)
+    np.testing.assert_allclose(np.diag(iou3d(A.astype(np.float32), A.astype(np.float32))), 1.0, atol=1e-9)
+
+
+# ---- properties --------------------------------------------------------------------------
+
+angles = st.floats(-np.pi, np.pi, allow_nan=False)
+sizes = st.floats(0.05, 3.0)
+coords = st.floats(-1.5, 1.5)
+
+
+@st.composite
+def box_pairs(draw):
+    def one():
+        R = Rotation.from_euler("zyx", [draw(angles), draw(angles), draw(angles)]).as_matrix()
+        return boxes(R[None], [[draw(coords), draw(coords), draw(coords)]], [[draw(sizes), draw(sizes), draw(sizes)]])
+    return one(), one()
+
+
+@settings(max_examples=150, deadline=None)
+@given(box_pairs(), st.floats(-100, 100), st.floats(-100, 100), st.floats(-100, 100), angles, angles, angles,
+       st.floats(1e-3, 1e3))
+def test_invariances(pair, tx, ty, tz, a1, a2, a3, scale):
+    A, B = pair
+    base = iou3d(A, B)[0, 0]
+    assert 0.0 <= base <= 1.0
+    assert abs(iou3d(B, A)[0, 0] - base) < 1e-9
+    t = np.array([tx, ty, tz])
+    assert abs(iou3d(A + t, B + t)[0, 0] - base) < 1e-9
+    R = Rotation.from_euler("zyx", [a1, a2, a3]).as_matrix()
+    assert abs(iou3d(A @ R.T, B @ R.T)[0, 0] - base) < 1e-9
+    assert abs(iou3d(A * scale, B * scale)[0, 0] - base) < 1e-9
+    assert abs(iou3d(A, A)[0, 0] - 1.0) < 1e-9
+
+
+@settings(max_examples=60, deadline=None)
+@given(box_pairs())
+def test_property_matches_scipy(pair):
+    A, B = pair
+    assert abs(iou3d(A, B)[0, 0] - scipy_iou(A[0], B[0])) < 1e-7
