@@ -1,0 +1,196 @@
+"""Dataset access shared by ``camrot demo``, ``check`` and ``augment``: KITTI, Omni3D JSON, NYU.
+
+A dataset is a list of keys plus ``load(key) -> Sample``, everything expressed in the camera's
+own frame (origin at the optical centre). KITTI goes through :mod:`camrot.io.kitti`. Omni3D and
+NYU use :mod:`camrot.io.omni3d` / :mod:`camrot.io.nyu` when those exist; until they land the
+minimal readers below parse the files directly.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from ..geometry.camera import Camera
+from ..geometry.cuboids import cuboid_corners, omni3d_extent
+from ..io import kitti
+
+FORMATS = ("kitti", "omni3d", "nyu")
+BUNDLED = Path(__file__).resolve().parents[1] / "data"
+
+
+@dataclass
+class Sample:
+    """One frame. Cuboids / points / depth are in the camera frame (OpenCV, metres)."""
+    key: str
+    image: np.ndarray                       # RGB uint8 (H, W, 3)
+    cam: Camera
+    cuboids: dict[str, np.ndarray] | None = None   # R (N,3,3), center (N,3), size (N,3) extents x,y,z
+    names: list[str] = field(default_factory=list)
+    box2d: np.ndarray | None = None         # (N, 4) annotated 2D boxes, if any
+    box2d_kind: str = ""                    # "visible" (KITTI, tight on the visible object) or "projected"
+    truncated: np.ndarray | None = None     # (N,) KITTI truncation
+    corners: np.ndarray | None = None       # (N, 8, 3) stored corners, if the format has them
+    points: np.ndarray | None = None        # (M, 3)
+    depth: np.ndarray | None = None         # float32 (H, W) metres, 0 = invalid
+    raw: Any = None                         # the format's own record (KittiFrame, JSON dicts, ...)
+
+    @property
+    def box_corners(self) -> np.ndarray:
+        """(N, 8, 3) corners from the cuboid poses (Omni3D order)."""
+        if self.cuboids is None or len(self.cuboids["center"]) == 0:
+            return np.zeros((0, 8, 3))
+        c = self.cuboids
+        return cuboid_corners(c["R"], c["center"], c["size"])
+
+
+def read_rgb(path: str | Path) -> np.ndarray:
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise FileNotFoundError(f"cannot read image {path}")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+# -- KITTI ------------------------------------------------------------------------
+
+def kitti_root(path: str | Path) -> Path:
+    p = Path(path)
+    for cand in (p, p / "training", p / "testing"):
+        if (cand / "image_2").is_dir() and (cand / "calib").is_dir():
+            return cand
+    raise FileNotFoundError(f"{path}: no KITTI layout (image_2/ and calib/) found")
+
+
+class KittiDataset:
+    fmt = "kitti"
+
+    def __init__(self, path: str | Path, with_points: bool = True) -> None:
+        self.root = kitti_root(path)
+        self.keys = kitti.list_frames(self.root)
+        self.with_points = with_points
+
+    def load(self, key: str) -> Sample:
+        f = kitti.load_frame(self.root, key, with_points=self.with_points)
+        keep = [i for i, o in enumerate(f.objects) if o.type != "DontCare"]
+        cub = f.cuboids_cam2()
+        cub = {k: v[keep] for k, v in cub.items()}
+        objs = [f.objects[i] for i in keep]
+        pts = f.lidar_in_cam2() if f.points is not None else None
+        return Sample(key, f.image, f.camera, cub, [o.type for o in objs],
+                      np.array([o.bbox for o in objs]).reshape(-1, 4), "visible",
+                      np.array([o.truncated for o in objs]), None, pts, None, f)
+
+
+# -- Omni3D JSON ------------------------------------------------------------------
+
+def omni3d_json(path: str | Path) -> Path:
+    p = Path(path)
+    if p.is_file():
+        return p
+    for j in sorted(p.glob("*.json")):
+        try:
+            with open(j) as fh:
+                head = fh.read(4096)
+        except OSError:
+            continue
+        if '"images"' in head or '"info"' in head:
+            d = json.loads(j.read_text())
+            if isinstance(d, dict) and "images" in d and "annotations" in d:
+                return j
+    raise FileNotFoundError(f"{path}: no Omni3D JSON (with 'images' and 'annotations') found")
+
+
+class Omni3DDataset:
+    fmt = "omni3d"
+
+    def __init__(self, path: str | Path, with_points: bool = True) -> None:
+        self.json_path = omni3d_json(path)
+        self.root = self.json_path.parent
+        self.data = json.loads(self.json_path.read_text())
+        self.images = {str(im["id"]): im for im in self.data["images"]}
+        self.keys = list(self.images)
+        self.anns: dict[str, list[dict]] = {k: [] for k in self.keys}
+        for a in self.data["annotations"]:
+            self.anns.setdefault(str(a["image_id"]), []).append(a)
+        self.with_points = with_points
+
+    def load(self, key: str) -> Sample:
+        im = self.images[key]
+        img = read_rgb(self.root / im["file_path"])
+        cam = Camera(im["K"], im["width"], im["height"])
+        anns = [a for a in self.anns.get(key, []) if a.get("valid3D", True) and "R_cam" in a]
+        if anns:
+            R = np.array([a["R_cam"] for a in anns], float)
+            center = np.array([a["center_cam"] for a in anns], float)
+            size = omni3d_extent(np.array([a["dimensions"] for a in anns], float))
+            corners = (np.array([a["bbox3D_cam"] for a in anns], float)
+                       if all("bbox3D_cam" in a for a in anns) else None)
+            box2d = (np.array([a["bbox2D_proj"] for a in anns], float)
+                     if all(a.get("bbox2D_proj") is not None for a in anns) else None)
+        else:
+            R, center, size, corners, box2d = np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3)), None, None
+        pts = None
+        if self.with_points and im.get("points_path") and (self.root / im["points_path"]).exists():
+            pts = np.load(self.root / im["points_path"])[:, :3].astype(np.float64)
+        return Sample(key, img, cam, dict(R=R, center=center, size=size), [a.get("category_name", "") for a in anns],
+                      box2d, "projected", None, corners, pts, None, (im, anns))
+
+
+# -- NYU --------------------------------------------------------------------------
+
+class NYUDataset:
+    fmt = "nyu"
+
+    def __init__(self, path: str | Path, **_: Any) -> None:
+        p = Path(path)
+        self.index = p if p.is_file() else p / "nyu_annotations.json"
+        if not self.index.exists():
+            raise FileNotFoundError(f"{path}: no nyu_annotations.json found")
+        self.root = self.index.parent
+        self.files = json.loads(self.index.read_text())["files"]
+        self.keys = [Path(f["rgb"]).stem for f in self.files]
+        self.by_key = dict(zip(self.keys, self.files))
+
+    def load(self, key: str) -> Sample:
+        f = self.by_key[key]
+        img = read_rgb(self.root / f["rgb"])
+        fx, fy, cx, cy = f["cam_in"]
+        cam = Camera.from_fxfycxcy(fx, fy, cx, cy, img.shape[1], img.shape[0])
+        raw = cv2.imread(str(self.root / f["depth"]), cv2.IMREAD_UNCHANGED)
+        if raw is None:
+            raise FileNotFoundError(f"cannot read depth {self.root / f['depth']}")
+        depth = raw.astype(np.float32) / float(f.get("depth_scale", 1000.0))
+        return Sample(key, img, cam, None, [], None, "", None, None, None, depth, f)
+
+
+def detect_format(path: str | Path) -> str:
+    """'kitti', 'omni3d' or 'nyu' from the files at ``path``."""
+    p = Path(path)
+    if p.is_dir() and (p / "nyu_annotations.json").exists():
+        return "nyu"
+    try:
+        kitti_root(p)
+        return "kitti"
+    except FileNotFoundError:
+        pass
+    try:
+        omni3d_json(p)
+        return "omni3d"
+    except (FileNotFoundError, json.JSONDecodeError):
+        pass
+    if p.is_file() and p.suffix == ".json" and "files" in json.loads(p.read_text()):
+        return "nyu"
+    raise FileNotFoundError(f"{path}: not a KITTI (image_2/, calib/), Omni3D (*.json with images and "
+                            "annotations) or NYU (nyu_annotations.json) dataset; pass --format to force one")
+
+
+def open_dataset(path: str | Path, fmt: str | None = None, with_points: bool = True) -> Any:
+    fmt = fmt or detect_format(path)
+    cls = {"kitti": KittiDataset, "omni3d": Omni3DDataset, "nyu": NYUDataset}.get(fmt)
+    if cls is None:
+        raise ValueError(f"unknown format {fmt!r}; choose from {FORMATS}")
+    return cls(path, with_points=with_points)
