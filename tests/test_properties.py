@@ -144,7 +144,7 @@ def test_valid_canvas_lies_inside_the_footprint(cam, y, p, r):
 
 @given(cameras(), st.floats(-10, 10), st.floats(-10, 10), st.floats(-10, 10))
 def test_rotation_matrix_is_proper_and_angle_signs(cam, y, p, r):
-    T = camrot.rotation(cam, y, p, r)
+    T = camrot.rotation(cam, y, p, r, canvas="same")
     np.testing.assert_allclose(np.linalg.det(T.R), 1.0, atol=1e-12)
     yy, pp, rr = camrot.geometry.angles_from_rotation(T.R)
     np.testing.assert_allclose([yy, pp, rr], [y, p, r], atol=1e-9)
