@@ -1,0 +1,345 @@
+"""Omni3D / Cube R-CNN: a per-record camrot augmentation in the spirit of ``DatasetMapper3D``.
+
+:func:`transform_record` takes one record (an Omni3D image dict plus its ``annotations``, the
+shape of :meth:`camrot.io.omni3d.Omni3DDataset.records` and of Cube R-CNN's dataset dicts),
+its image and a :class:`camrot.CameraTransform`, and returns a new record in which every field
+agrees with the new image and K:
+
+- image: ``K``, ``width``, ``height`` (the new canvas); ``Rtilt`` (SUN RGB-D upright frame) if present.
+- per object: ``R_cam`` (and ``pose``) and ``center_cam`` by the core's cuboid rule (chirality-safe
+  mirror with Omni3D's free axis z = width); ``dimensions`` unchanged (scaled for similarities);
+  ``bbox3D_cam`` rebuilt from the new pose in Omni3D corner order; ``bbox2D_proj`` from the
+  near-plane-clipped projection; ``bbox2D_trunc`` that box clipped to the canvas; ``bbox2D_tight``
+  the warped annotated box (exact for a mirror, a loose bound under a rotation);
+  ``center_cam_proj`` = [u, v, z] and ``depth`` = z; ``behind_camera`` and ``truncation``
+  recomputed; ``bbox`` (+ ``bbox_mode``) and ``area`` follow the 2D field they were taken from.
+- Nothing is dropped. ``in_canvas`` is added to every object: False when its projection misses
+  the canvas (then ``bbox2D_trunc = [-1]*4``, ``truncation = 1`` and ``ignore = True`` if the record
+  carries Cube R-CNN's ``ignore``). Pixel counts (``segmentation_pts``, ``lidar_pts``) are kept when
+  the canvas holds the whole source image, else set to -1 (unknown).
+
+Canvas bounds for clipping: Omni3D's own files clip boxes to [0, W] x [0, H]
+(``box_bounds="omni3d"``, the default, so an identity transform reproduces them); pass
+``box_bounds="pixel_centres"`` for camrot's [-0.5, W-0.5] convention (SPEC §1).
+
+Difference from Cube R-CNN's flip: Cube R-CNN mirrors the image and the pose
+(``diag(1,-1,-1) R diag(-1,-1,1)``, the same pose as camrot's) but keeps K, i.e. keeps ``cx``.
+The mirrored image's principal point is ``W-1-cx``, so every mirrored 3D point lands
+``(W-1-2cx)`` pixels off, which is ``Z (W-1-2cx) / fx`` metres at depth Z (SPEC writes
+``Z (W-2cx)/fx`` in Omni3D's [0, W] pixel convention). :func:`cubercnn_flip_error` measures it.
+"""
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Any, Literal, Sequence
+
+import numpy as np
+
+from ..geometry.camera import Camera
+from ..geometry.cuboids import clipped_projection_boxes, cuboid_corners, omni3d_extent
+from ..io.omni3d import BOX_FIELDS, UNKNOWN, image_camera, is_unknown
+from ..policy import RandomCameraRotation
+from ..transform import CameraTransform
+
+BoxBounds = Literal["omni3d", "pixel_centres"]
+#: Omni3D's free object axis (z = width): the axis a chirality-safe mirror negates.
+OMNI3D_FREE_AXIS = 2
+#: detectron2 BoxMode values used by Cube R-CNN records.
+XYXY_ABS, XYWH_ABS = 0, 1
+#: Flip matrices of Cube R-CNN's DatasetMapper3D (pose' = _M1 @ pose @ _M2).
+CUBERCNN_M1 = np.diag([1.0, -1.0, -1.0])
+CUBERCNN_M2 = np.diag([-1.0, -1.0, 1.0])
+
+
+@dataclass
+class Omni3DSample:
+    """Result of :func:`transform_record`: the new record, image, valid mask and the transform used."""
+    record: dict
+    image: np.ndarray
+    valid_mask: np.ndarray
+    transform: CameraTransform
+
+
+def _bounds(width: int, height: int, mode: BoxBounds) -> tuple[float, float, float, float]:
+    if mode == "omni3d":
+        return 0.0, 0.0, float(width), float(height)
+    if mode == "pixel_centres":
+        return -0.5, -0.5, width - 0.5, height - 0.5
+    raise ValueError(f"box_bounds must be 'omni3d' or 'pixel_centres', got {mode!r}")
+
+
+def clip_to_canvas(boxes: np.ndarray, width: int, height: int, box_bounds: BoxBounds = "omni3d"
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Clip [x1, y1, x2, y2] boxes (N, 4) to the canvas; returns (clipped, has positive area (N,))."""
+    x0, y0, x1, y1 = _bounds(width, height, box_bounds)
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    out = np.stack([np.clip(b[:, 0], x0, x1), np.clip(b[:, 1], y0, y1),
+                    np.clip(b[:, 2], x0, x1), np.clip(b[:, 3], y0, y1)], 1)
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(out).all(1) & (out[:, 2] > out[:, 0]) & (out[:, 3] > out[:, 1])
+    return out, ok
+
+
+def _area(b: np.ndarray) -> float:
+    return float(max(b[2] - b[0], 0.0) * max(b[3] - b[1], 0.0))
+
+
+def _list(a: np.ndarray) -> list:
+    return (np.asarray(a, dtype=np.float64) + 0.0).tolist()  # + 0.0 turns -0.0 into 0.0
+
+
+def _to_mode(box_xyxy: Sequence[float], mode: int) -> list[float]:
+    b = [float(v) for v in box_xyxy]
+    if mode == XYWH_ABS:
+        return [b[0], b[1], b[2] - b[0], b[3] - b[1]]
+    return b
+
+
+def _bbox_source(anno: dict) -> str | None:
+    """Which 2D field a Cube R-CNN ``bbox`` was taken from (tight / trunc / proj), by value."""
+    if "bbox" not in anno:
+        return None
+    mode = int(anno.get("bbox_mode", XYXY_ABS))
+    if mode not in (XYXY_ABS, XYWH_ABS):
+        raise ValueError(f"bbox_mode {mode} is not supported (XYXY_ABS=0 or XYWH_ABS=1)")
+    bb = np.asarray(anno["bbox"], dtype=np.float64)
+    for key in ("bbox2D_tight", "bbox2D_trunc", "bbox2D_proj"):
+        if key in anno and not is_unknown(anno[key]):
+            if np.allclose(_to_mode(anno[key], mode), bb, rtol=0, atol=1e-6):
+                return key
+    return "bbox2D_proj"
+
+
+def updated_rtilt(Rtilt: Any, R: np.ndarray) -> np.ndarray:
+    """SUN RGB-D ``Rtilt`` after the camera point transform R (p_cam = F Rtilt^T p_up, data README).
+
+    Rotation: ``Rtilt'^T = F^T R F Rtilt^T``. Mirror (det R < 0): the upright world is mirrored
+    along its x axis as well (``Mu = F^T M F = diag(-1, 1, 1)``), ``Rtilt'^T = F^T R F Rtilt^T Mu``,
+    so Rtilt stays a rotation and gravity keeps its direction.
+    """
+    F = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+    Rt = np.asarray(Rtilt, dtype=np.float64).T
+    new_T = F.T @ R @ F @ Rt
+    if np.linalg.det(R) < 0:
+        new_T = new_T @ np.diag([-1.0, 1.0, 1.0])
+    return new_T.T
+
+
+def _whole_image_kept(T: CameraTransform) -> bool:
+    _, vis = T.apply_pixels(T.src.corners() * 0.999 + 0.0005 * np.array([T.src.width, T.src.height]))
+    return bool(vis.all())
+
+
+def transform_annotation(anno: dict, T: CameraTransform, *, near: float = 0.05,
+                         box_bounds: BoxBounds = "omni3d", chirality: str = "safe",
+                         whole_image_kept: bool | None = None) -> dict:
+    """One Omni3D object under ``T`` (see the module docstring for every field's rule)."""
+    a = copy.deepcopy(anno)
+    W, H = T.dst.width, T.dst.height
+    if whole_image_kept is None:
+        whole_image_kept = _whole_image_kept(T)
+    has3d = bool(a.get("valid3D", True)) and all(
+        k in a and not is_unknown(a[k]) for k in ("R_cam", "center_cam", "dimensions"))
+    in_canvas: bool | None = None
+    if has3d:
+        R0 = np.asarray(a["R_cam"], dtype=np.float64)[None]
+        c0 = np.asarray(a["center_cam"], dtype=np.float64)[None]
+        ext0 = omni3d_extent(np.asarray(a["dimensions"], dtype=np.float64)[None])
+        R1, c1, ext1 = T.apply_cuboids(R0, c0, ext0, free_axis=OMNI3D_FREE_AXIS, chirality=chirality)
+        corners = cuboid_corners(R1, c1, ext1)
+        a["R_cam"] = _list(R1[0])
+        if "pose" in a:
+            a["pose"] = _list(R1[0])
+        a["center_cam"] = _list(c1[0])
+        if T.scale is not None and abs(T.scale - 1.0) > 1e-12:
+            a["dimensions"] = _list(omni3d_extent(ext1)[0])
+        a["bbox3D_cam"] = _list(corners[0])
+        proj, front = clipped_projection_boxes(T.dst.K, corners, near)
+        z = float(c1[0, 2])
+        if z > 0:
+            uvw = T.dst.K @ c1[0]
+            a["center_cam_proj"] = [float(uvw[0] / uvw[2]), float(uvw[1] / uvw[2]), z]
+        else:
+            a["center_cam_proj"] = [UNKNOWN, UNKNOWN, UNKNOWN]
+        a["depth"] = z
+        a["behind_camera"] = bool((corners[0, :, 2] <= 0).any())
+        if front[0]:
+            a["bbox2D_proj"] = _list(proj[0])
+            trunc, ok = clip_to_canvas(proj, W, H, box_bounds)
+            in_canvas = bool(ok[0])
+            full = _area(proj[0])
+            a["truncation"] = float(1.0 - _area(trunc[0]) / full) if full > 0 else 1.0
+            a["bbox2D_trunc"] = _list(trunc[0]) if in_canvas else [UNKNOWN] * 4
+        else:
+            in_canvas = False
+            a["bbox2D_proj"] = [UNKNOWN] * 4
+            a["bbox2D_trunc"] = [UNKNOWN] * 4
+            a["truncation"] = 1.0
+        if not in_canvas:
+            a["truncation"] = 1.0
+    else:
+        # no usable 3D box: only the 2D fields can follow (projected ones are unknown)
+        for key in ("bbox2D_proj", "bbox2D_trunc"):
+            if key in a and not is_unknown(a[key]):
+                a[key] = [UNKNOWN] * 4
+    if "bbox2D_tight" in a and not is_unknown(a["bbox2D_tight"]):
+        tb, vis = T.apply_boxes2d(np.asarray(a["bbox2D_tight"], dtype=np.float64)[None], clip=False)
+        tc, ok = clip_to_canvas(tb, W, H, box_bounds)
+        tight_ok = bool(vis[0] and ok[0])
+        a["bbox2D_tight"] = _list(tc[0]) if tight_ok else [UNKNOWN] * 4
+        if in_canvas is None:
+            in_canvas = tight_ok
+    if in_canvas is None:
+        in_canvas = True
+    a["in_canvas"] = in_canvas
+    if not in_canvas and "ignore" in a:
+        a["ignore"] = True
+    if not whole_image_kept:
+        for key in ("segmentation_pts", "lidar_pts"):
+            if key in a and not is_unknown(a[key]):
+                a[key] = UNKNOWN
+    src = _bbox_source(anno)
+    if src is not None:
+        mode = int(anno.get("bbox_mode", XYXY_ABS))
+        new = a.get(src)
+        if new is None or is_unknown(new):
+            new = [UNKNOWN] * 4 if mode == XYXY_ABS else [UNKNOWN, UNKNOWN, 0.0, 0.0]
+            a["bbox"] = list(new)
+        else:
+            a["bbox"] = _to_mode(new, mode)
+        if "area" in a:
+            b = np.asarray(_to_mode(a["bbox"], XYXY_ABS) if mode == XYXY_ABS else a["bbox"], float)
+            a["area"] = float(max(b[2], 0) * max(b[3], 0)) if mode == XYWH_ABS else _area(b)
+    return a
+
+
+def transform_record(record: dict, image: np.ndarray | None, T: CameraTransform, *, near: float = 0.05,
+                     box_bounds: BoxBounds = "omni3d", chirality: str = "safe",
+                     interpolation: str = "bilinear", fill: Any = 0) -> Omni3DSample:
+    """Apply ``T`` (whose ``src`` is the record's camera) to a record and its image.
+
+    Args:
+        record: Omni3D image dict with ``K``, ``width``, ``height`` and ``annotations`` (list of
+            Omni3D objects); never mutated.
+        image: (H, W[, C]) array of the record's size, or None (annotations only).
+        T: the camera transform, e.g. ``policy.sample_transform(image_camera(record))``.
+        near: near plane (m) for the clipped projection of cuboids.
+        box_bounds: ``"omni3d"`` clips to [0, W] x [0, H] (as Omni3D files do), ``"pixel_centres"``
+            to [-0.5, W-0.5] x [-0.5, H-0.5].
+        chirality: ``"safe"`` (default) or ``"naive"`` (the paper's ablation "F").
+    Returns:
+        :class:`Omni3DSample` with the new record (new canvas size and K), the warped image
+        (None if ``image`` was None), the valid mask and ``T``.
+    """
+    cam = image_camera(record)
+    if not T.src.isclose(cam, atol=1e-6):
+        raise ValueError(f"the transform's source camera {T.src} is not the record's camera {cam}")
+    if image is not None and image.shape[:2] != (cam.height, cam.width):
+        raise ValueError(f"image of shape {image.shape} does not match the record ({cam.height}, {cam.width})")
+    rec = {k: copy.deepcopy(v) for k, v in record.items() if k != "annotations"}
+    rec["K"] = _list(T.dst.K)
+    rec["width"], rec["height"] = int(T.dst.width), int(T.dst.height)
+    if "Rtilt" in rec and not is_unknown(rec["Rtilt"]):
+        rec["Rtilt"] = _list(updated_rtilt(rec["Rtilt"], T.R))
+    kept = _whole_image_kept(T)
+    if "annotations" in record:
+        rec["annotations"] = [transform_annotation(a, T, near=near, box_bounds=box_bounds, chirality=chirality,
+                                                   whole_image_kept=kept) for a in record["annotations"]]
+    out_img = None if image is None else T.warp_image(image, interpolation=interpolation, fill=fill)
+    return Omni3DSample(rec, out_img, T.valid_mask(), T)
+
+
+class Omni3DAugment:
+    """Random camrot augmentation of Omni3D records (default: the paper's SUN RGB-D preset).
+
+    ``aug(record, image, rng=None, key=None) -> Omni3DSample``. The policy's mirror is
+    chirality-safe with Omni3D's free axis (z = width).
+
+    Example:
+        >>> from camrot.adapters.omni3d import Omni3DAugment           # doctest: +SKIP
+        >>> aug = Omni3DAugment(seed=0)                                 # presets.omni3d_sunrgbd()
+        >>> out = aug(record, image)                                    # out.record, out.image
+    """
+
+    def __init__(self, policy: RandomCameraRotation | None = None, *, near: float = 0.05,
+                 box_bounds: BoxBounds = "omni3d", seed: int | None = None) -> None:
+        if policy is None:
+            from ..policy import omni3d_sunrgbd
+            policy = omni3d_sunrgbd(seed=seed, free_axis=OMNI3D_FREE_AXIS)
+        if not isinstance(policy, RandomCameraRotation):
+            raise TypeError(f"policy must be a RandomCameraRotation, got {type(policy).__name__}")
+        self.policy, self.near, self.box_bounds = policy, near, box_bounds
+
+    def __call__(self, record: dict, image: np.ndarray | None, rng: np.random.Generator | None = None,
+                 key: int | None = None) -> Omni3DSample:
+        if rng is None and key is not None:
+            rng = self.policy.rng_for(key)
+        T = self.policy.sample_transform(image_camera(record), rng)
+        return transform_record(record, image, T, near=self.near, box_bounds=self.box_bounds,
+                                chirality=self.policy.chirality)
+
+
+# -- Cube R-CNN comparison and virtual depth ------------------------------------------
+
+def cubercnn_flip_pose(R_cam: Any) -> np.ndarray:
+    """Cube R-CNN's mirrored pose ``diag(1,-1,-1) R diag(-1,-1,1)`` (equals camrot's safe mirror)."""
+    return CUBERCNN_M1 @ np.asarray(R_cam, dtype=np.float64) @ CUBERCNN_M2
+
+
+def cubercnn_flip_error(record: dict) -> dict[str, np.ndarray]:
+    """Simulate Cube R-CNN's horizontal flip on a record and measure its 3D error per object.
+
+    Cube R-CNN flips the image, maps 2D targets by detectron2's ``x' = W - x``, mirrors the pose,
+    keeps K and keeps the depth z; the centre it trains on is the back-projection of the flipped
+    2D centre with the *unchanged* K. The true mirrored centre is ``diag(-1, 1, 1) X``. The gap is
+    ``Z (W - 2 cx) / fx`` metres (SPEC §4): zero only when cx = W / 2.
+
+    Returns ``dict(metres=(N,) |X_cube - X_true|, depth=(N,) Z, pose_matches=(N,) bool)`` where
+    ``pose_matches`` says Cube R-CNN's mirrored R equals camrot's chirality-safe one.
+    """
+    from ..transform import mirror
+
+    cam = image_camera(record)
+    T = mirror(cam)
+    anns = [a for a in record.get("annotations", [])
+            if a.get("valid3D", True) and not is_unknown(a.get("center_cam")) and not is_unknown(a.get("R_cam"))]
+    if not anns:
+        return dict(metres=np.zeros(0), depth=np.zeros(0), pose_matches=np.zeros(0, bool))
+    c = np.array([a["center_cam"] for a in anns], dtype=np.float64)
+    R = np.array([a["R_cam"] for a in anns], dtype=np.float64)
+    uv, z = cam.project(c)
+    uv_cube = np.stack([cam.width - uv[:, 0], uv[:, 1]], 1)      # detectron2 HFlipTransform.apply_coords
+    X_cube = cam.unproject(uv_cube, z)                            # K kept
+    X_true = T.apply_points(c)
+    R_true, _, _ = T.apply_cuboids(R, c, np.ones_like(c), free_axis=OMNI3D_FREE_AXIS)
+    match = np.array([np.allclose(cubercnn_flip_pose(r), rt, atol=1e-9) for r, rt in zip(R, R_true)])
+    return dict(metres=np.linalg.norm(X_cube - X_true, axis=1), depth=z, pose_matches=match)
+
+
+def record_virtual_depth(record: dict, depth: Any = None, virtual_focal: float = 512.0,
+                         virtual_height: float | None = None, inverse: bool = False) -> np.ndarray:
+    """Cube R-CNN virtual depth of a record's objects (or of ``depth``), for its *current* canvas.
+
+    Uses :mod:`camrot.geometry.virtual` with the record's ``fy`` and ``height``; call it after
+    :func:`transform_record` so targets follow the new K and canvas. ``inverse=True`` maps
+    virtual depth back to metric depth. ``virtual_height`` defaults to the record's height.
+    """
+    from ..geometry import virtual as _virtual  # written by the core team; no local formula
+
+    cam = image_camera(record)
+    if depth is None:
+        depth = [a["center_cam"][2] for a in record.get("annotations", []) if not is_unknown(a.get("center_cam"))]
+    z = np.asarray(depth, dtype=np.float64)
+    Hv = float(cam.height if virtual_height is None else virtual_height)
+    fn = _virtual_fn(_virtual, inverse)
+    return np.asarray(fn(z, cam.fy, cam.height, virtual_focal, Hv), dtype=np.float64)
+
+
+def _virtual_fn(mod: Any, inverse: bool) -> Any:
+    names = (("real_depth", "from_virtual_depth", "virtual_to_real", "metric_depth", "inverse_virtual_depth")
+             if inverse else ("virtual_depth", "to_virtual_depth", "real_to_virtual"))
+    for n in names:
+        if hasattr(mod, n):
+            return getattr(mod, n)
+    raise ImportError(f"camrot.geometry.virtual has none of {names}")
