@@ -250,6 +250,10 @@ def naive_vs_3drot(scene: Scene, args: argparse.Namespace, cell_w: int = 760) ->
     X = scene.corners.reshape(-1, 3)
     if scene.points is not None:
         X = np.concatenate([X, scene.points])
+    if scene.depth is not None:  # back-projected depth pixels (every 8th) as 3D points
+        v, u = np.nonzero(scene.depth[::8, ::8] > 0)
+        uv = np.stack([u * 8, v * 8], 1).astype(float)
+        X = np.concatenate([X, scene.cam.unproject(uv, scene.depth[v * 8, u * 8].astype(float))])
     uv0, z0 = scene.cam.project(X)
     Xr = T.apply_points(X)
     ok = (z0 > 0) & (Xr[:, 2] > 0)
@@ -323,14 +327,19 @@ def run(args: argparse.Namespace) -> int:
                 mp4 = None
             if mp4 is not None:
                 written.append(mp4)
-    img, m = naive_vs_3drot(naive_scene, args)
-    written.append(_write_png(out / "naive_vs_3drot.png", img))
-    meta["files"]["naive_vs_3drot.png"] = {"scene": naive_scene.name, **m}
+    m = None
+    if len(naive_scene.corners) or naive_scene.points is not None or naive_scene.depth is not None:
+        img, m = naive_vs_3drot(naive_scene, args)
+        written.append(_write_png(out / "naive_vs_3drot.png", img))
+        meta["files"]["naive_vs_3drot.png"] = {"scene": naive_scene.name, **m}
+    else:
+        log.warning("naive-vs-3DRot skipped: it needs --boxes or --depth to measure the label error")
     kitti.atomic_write(out / "demo.json", json.dumps(meta, indent=1))
     for p in written:
         print(f"wrote {p} ({p.stat().st_size / 1024:.0f} KiB)")
-    print(f"naive 2D warp vs 3DRot on {naive_scene.name}: label error {m['naive_px_mean']:.1f} px mean / "
-          f"{m['naive_px_max']:.1f} px max vs {m['ours_px_max']:.1e} px")
+    if m is not None:
+        print(f"naive 2D warp vs 3DRot on {naive_scene.name}: label error {m['naive_px_mean']:.1f} px mean / "
+              f"{m['naive_px_max']:.1f} px max vs {m['ours_px_max']:.1e} px")
     return 0
 
 
