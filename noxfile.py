@@ -1,0 +1,49 @@
+"""nox sessions for environments the core dev venv cannot host.
+
+``nox -s mmdet3d``: the MMDetection3D 1.4 stack (numpy<2), used by ``tests/mmdet3d``.
+
+    mmengine 0.10.7, mmcv 2.1.0 (full, CPU ops, built once from the sdist by
+    .ci/build_mmcv_wheel.sh and cached in ~/.cache/camrot/wheels), mmdet 3.3.0,
+    mmdet3d 1.4.0, torch 2.13.0 (local CPU wheel), camrot itself (editable).
+
+Install order matters: torch first, then mmengine + mmcv, then mmdet + mmdet3d (one combined
+resolve picks an old matplotlib sdist that fails to build). ``CAMROT_REQUIRE_MMDET3D=1`` makes
+the tests fail, not skip, if the stack does not import.
+"""
+from __future__ import annotations
+
+import os
+
+import nox
+
+nox.options.reuse_existing_virtualenvs = True
+nox.options.error_on_missing_interpreters = True
+
+TORCH = "torch==2.13.0"
+PINS = ["numpy<2", "opencv-python==4.11.0.86", "opencv-python-headless==4.11.0.86"]
+TEST_DEPS = ["pytest>=7", "hypothesis>=6", "shapely>=2", "scipy>=1.10", "imageio>=2.31", "tqdm>=4.60"]
+
+
+def _mmcv_wheel(session: nox.Session) -> str:
+    out = session.run("bash", ".ci/build_mmcv_wheel.sh", silent=True, external=True,
+                      env={"PYTHON": session.virtualenv.interpreter or "python3.11"})
+    whl = (out or "").strip().splitlines()[-1].strip()
+    if not whl.endswith(".whl") or not os.path.isfile(whl):
+        session.error(f".ci/build_mmcv_wheel.sh did not produce a wheel (got {whl!r})")
+    return whl
+
+
+@nox.session(python="3.11", venv_backend="venv")
+def mmdet3d(session: nox.Session) -> None:
+    """MMDetection3D 1.4 adapter tests (tests/mmdet3d) in their own numpy<2 environment."""
+    session.env["CAMROT_REQUIRE_MMDET3D"] = "1"
+    session.env.setdefault("PIP_DISABLE_PIP_VERSION_CHECK", "1")
+    whl = _mmcv_wheel(session)
+    session.install(TORCH)
+    session.install("mmengine==0.10.7", whl, *PINS)
+    session.install("mmdet==3.3.0", "mmdet3d==1.4.0", *PINS)
+    session.install("-e", ".", *TEST_DEPS, *PINS)
+    # mmcv 2.1.0 / mmdet3d 1.4 use pkg_resources at import time in places; keep a setuptools that has it.
+    session.run("python", "-c", "import mmcv, mmcv.ops, mmdet, mmdet3d; "
+                "print('mmcv', mmcv.__version__, 'mmdet', mmdet.__version__, 'mmdet3d', mmdet3d.__version__)")
+    session.run("python", "-m", "pytest", "-q", "-p", "no:cacheprovider", "tests/mmdet3d", *session.posargs)

@@ -1,0 +1,83 @@
+"""Shared builders for the mmdet3d tests: the real KittiDataset with a real Compose pipeline."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+
+CLASSES = ["Pedestrian", "Cyclist", "Car"]
+META_KEYS = ('img_path', 'ori_shape', 'img_shape', 'lidar2img', 'depth2img', 'cam2img', 'pad_shape',
+             'scale_factor', 'flip', 'pcd_horizontal_flip', 'pcd_vertical_flip', 'box_mode_3d',
+             'box_type_3d', 'img_norm_cfg', 'num_pts_feats', 'pcd_trans', 'sample_idx',
+             'pcd_scale_factor', 'pcd_rotation', 'pcd_rotation_angle', 'lidar_path',
+             'transformation_3d_flow', 'trans_mat', 'affine_aug', 'sweep_img_metas', 'ori_cam2img',
+             'cam2global', 'crop_offset', 'img_crop_offset', 'resize_img_shape', 'lidar2cam',
+             'ori_lidar2img', 'num_ref_frames', 'num_views', 'ego2global', 'axis_align_matrix', 'camrot')
+
+LOAD_FUSION = [
+    dict(type='LoadPointsFromFile', coord_type='LIDAR', load_dim=4, use_dim=4),
+    dict(type='LoadImageFromFile'),
+    dict(type='LoadAnnotations3D', with_bbox_3d=True, with_label_3d=True),
+]
+LOAD_MONO = [
+    dict(type='LoadImageFromFileMono3D'),
+    dict(type='LoadAnnotations3D', with_bbox=True, with_label=True, with_attr_label=False,
+         with_bbox_3d=True, with_label_3d=True, with_bbox_depth=True),
+]
+PACK_FUSION = dict(type='Pack3DDetInputs', keys=['points', 'img', 'gt_bboxes_3d', 'gt_labels_3d'],
+                   meta_keys=META_KEYS)
+PACK_MONO = dict(type='Pack3DDetInputs', keys=['img', 'gt_bboxes', 'gt_bboxes_labels', 'gt_bboxes_3d',
+                                               'gt_labels_3d', 'centers_2d', 'depths'], meta_keys=META_KEYS)
+
+
+def fusion_dataset(data_root: Path, ann_file: Path, pipeline: list, pts: str = 'training/velodyne'):
+    from mmdet3d.datasets import KittiDataset
+
+    return KittiDataset(data_root=str(data_root), ann_file=str(ann_file),
+                        data_prefix=dict(pts=pts, img='training/image_2'), pipeline=pipeline,
+                        modality=dict(use_lidar=True, use_camera=True), metainfo=dict(classes=CLASSES),
+                        box_type_3d='LiDAR', filter_empty_gt=False, test_mode=False)
+
+
+def mono_dataset(data_root: Path, ann_file: Path, pipeline: list):
+    from mmdet3d.datasets import KittiDataset
+
+    return KittiDataset(data_root=str(data_root), ann_file=str(ann_file),
+                        data_prefix=dict(img='training/image_2'), pipeline=pipeline,
+                        modality=dict(use_lidar=False, use_camera=True), metainfo=dict(classes=CLASSES),
+                        load_type='fov_image_based', box_type_3d='Camera', filter_empty_gt=False,
+                        test_mode=False)
+
+
+def np64(a: Any) -> np.ndarray:
+    if isinstance(a, torch.Tensor):
+        a = a.detach().cpu().numpy()
+    return np.asarray(a, dtype=np.float64)
+
+
+def project(P: Any, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N,3) through a 3x4/4x4 projection -> (uv (N,2), depth (N,))."""
+    P = np64(P)[:3]
+    p = np.concatenate([X, np.ones((len(X), 1))], 1) @ P.T
+    return p[:, :2] / p[:, 2:3], p[:, 2]
+
+
+def apply_h(H: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    p = np.concatenate([uv, np.ones((len(uv), 1))], 1) @ np.asarray(H).T
+    return p[:, :2] / p[:, 2:3]
+
+
+def bilinear(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Sample (H, W, C) at float pixel centres uv (N, 2) -> (N, C) float."""
+    m = uv.astype(np.float32).reshape(-1, 1, 2)
+    out = cv2.remap(img.astype(np.float32), m[..., 0], m[..., 1], cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return out.reshape(len(uv), -1)
+
+
+def chw_to_hwc(img: Any) -> np.ndarray:
+    a = img.detach().cpu().numpy() if isinstance(img, torch.Tensor) else np.asarray(img)
+    return np.ascontiguousarray(a.transpose(1, 2, 0)) if a.ndim == 3 and a.shape[0] in (1, 3) else a

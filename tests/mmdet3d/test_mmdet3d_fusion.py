@@ -1,0 +1,161 @@
+"""LiDAR+RGB (MVX-Net style): the real KittiDataset + Compose with CameraRotation3D.
+
+Oracle: PointFusion's own recipe. After the whole pipeline, mmdet3d's
+apply_3d_transformation(..., reverse=True) undoes the 3D augmentations; the final lidar2img must
+then put every point where the image homography H moved its original projection, and the colour
+sampled there in the warped image must match the original image.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from mmdet3d.models.layers.fusion_layers import apply_3d_transformation
+from mmdet3d.structures import LiDARInstance3DBoxes
+
+from mmdet3d_helpers import (LOAD_FUSION, PACK_FUSION, apply_h, bilinear, chw_to_hwc, fusion_dataset, np64,
+                             project)
+
+ROT = dict(type='CameraRotation3D', yaw=3, pitch=3, roll=0, prob=1.0, seed=0)
+GRST = dict(type='GlobalRotScaleTrans', rot_range=[-0.78539816, 0.78539816], scale_ratio_range=[0.95, 1.05],
+            translation_std=[0.2, 0.2, 0.2])
+
+
+def flip(p: float) -> dict:
+    return dict(type='RandomFlip3D', flip_ratio_bev_horizontal=p)
+
+
+def _reference(root, pkl, idx):
+    return fusion_dataset(root, pkl, list(LOAD_FUSION))[idx]
+
+
+def _pf_pixels(out) -> tuple[np.ndarray, np.ndarray, dict]:
+    """PointFusion: undo the 3D flow, project with the final lidar2img (before its 2D post-ops)."""
+    meta = out['data_samples'].metainfo
+    X = out['inputs']['points'][:, :3].double()
+    X0 = apply_3d_transformation(X, 'LIDAR', meta, reverse=True)
+    uv, z = project(meta['lidar2img'], np64(X0))
+    return uv, z, meta
+
+
+def _check_alignment(ref, out, report, name, tol=1e-3):
+    meta = out['data_samples'].metainfo
+    rec = meta['camrot']
+    assert rec['applied']
+    X_orig = np64(ref['points'].tensor[:, :3])
+    uv0, z0 = project(ref['lidar2img'], X_orig)
+    H0, W0 = ref['img'].shape[:2]
+    uv_pf, z_pf, _ = _pf_pixels(out)
+    expected = apply_h(rec['H'], uv0)
+    Hn, Wn = rec['dst_shape']
+    sel = (z0 > 1.0) & (uv0[:, 0] > 0) & (uv0[:, 0] < W0 - 1) & (uv0[:, 1] > 0) & (uv0[:, 1] < H0 - 1)
+    sel &= (expected[:, 0] > 0) & (expected[:, 0] < Wn - 1) & (expected[:, 1] > 0) & (expected[:, 1] < Hn - 1)
+    assert sel.sum() > 50
+    err = np.linalg.norm(uv_pf[sel] - expected[sel], axis=1)
+    report[name] = dict(points=int(sel.sum()), max_px=float(err.max()), median_px=float(np.median(err)))
+    assert err.max() <= tol, (name, err.max())
+    return uv0[sel], expected[sel], sel
+
+
+def _sample_final(out, uv_new):
+    """Colour of the final image at the new pixel (image flip u -> W-1-u if RandomFlip3D fired)."""
+    meta = out['data_samples'].metainfo
+    img = chw_to_hwc(out['inputs']['img'])
+    uv = uv_new.copy()
+    if meta.get('flip', False):
+        uv[:, 0] = img.shape[1] - 1 - uv[:, 0]
+    return bilinear(img, uv)
+
+
+@pytest.mark.parametrize("frame", [0, 1])
+@pytest.mark.parametrize("p_flip", [0.0, 1.0])
+def test_rig_then_grst_flip_real_kitti(kitti_root, kitti_pkl, frame, p_flip, consistency_report):
+    pipe = list(LOAD_FUSION) + [ROT, GRST, flip(p_flip), PACK_FUSION]
+    out = fusion_dataset(kitti_root, kitti_pkl, pipe)[frame]
+    ref = _reference(kitti_root, kitti_pkl, frame)
+    uv0, uv_new, _ = _check_alignment(ref, out, consistency_report, f"rig+GRST+flip{p_flip:g} frame{frame}")
+    # colours: the warped image at H(uv0) shows what the original showed at uv0
+    c_orig = bilinear(ref['img'], uv0)
+    c_new = _sample_final(out, uv_new)
+    c_ctrl = _sample_final(out, uv0)  # ignoring the rotation: misaligned by several pixels
+    e, e_ctrl = np.abs(c_new - c_orig).mean(), np.abs(c_ctrl - c_orig).mean()
+    consistency_report[f"colour frame{frame} flip{p_flip:g}"] = dict(mean_abs=float(e), control=float(e_ctrl))
+    assert e < 6.0 and e < 0.4 * e_ctrl, (e, e_ctrl)
+    assert out['data_samples'].metainfo['pcd_horizontal_flip'] == bool(p_flip)
+
+
+def test_rig_moves_boxes_with_points(kitti_root, kitti_pkl):
+    """Rig mode: boxes and points move together (points-in-box counts survive, via mmcv's CPU op)."""
+    pipe = list(LOAD_FUSION) + [dict(ROT, pitch=(3, 3), yaw=(3, 3)), PACK_FUSION]
+    out = fusion_dataset(kitti_root, kitti_pkl, pipe)[1]
+    ref = _reference(kitti_root, kitti_pkl, 1)
+    b0: LiDARInstance3DBoxes = ref['gt_bboxes_3d']
+    b1: LiDARInstance3DBoxes = out['data_samples'].gt_instances_3d.bboxes_3d
+    n0 = b0.points_in_boxes_all(ref['points'].tensor[:, :3]).sum(0)
+    n1 = b1.points_in_boxes_all(out['inputs']['points'][:, :3]).sum(0)
+    assert (n0 > 0).any()
+    assert torch.all((n1 - n0).abs() <= torch.clamp(0.1 * n0, min=3)), (n0, n1)
+    # lidar2cam unchanged, cam2img @ lidar2cam == lidar2img
+    meta = out['data_samples'].metainfo
+    np.testing.assert_allclose(meta['lidar2cam'], ref['lidar2cam'], atol=1e-12)
+    np.testing.assert_allclose(np64(meta['cam2img']) @ np64(meta['lidar2cam']), meta['lidar2img'], atol=1e-6)
+    # the camera rotated about camera 2's optical centre: new cam2img = K' [I | t] (t unchanged)
+    P2, P2n = np64(ref['cam2img'])[:3], np64(meta['cam2img'])[:3]
+    t = np.linalg.solve(P2[:, :3], P2[:, 3])
+    np.testing.assert_allclose(np.linalg.solve(P2n[:, :3], P2n[:, 3]), t, atol=1e-9)
+    np.testing.assert_allclose(P2n[:, :3], meta['camrot']['K_dst'], atol=1e-9)
+
+
+def test_camera_only(kitti_root, kitti_pkl, consistency_report):
+    pipe = list(LOAD_FUSION) + [dict(ROT, mode='camera-only'), GRST, flip(1.0), PACK_FUSION]
+    out = fusion_dataset(kitti_root, kitti_pkl, pipe)[0]
+    ref = _reference(kitti_root, kitti_pkl, 0)
+    _check_alignment(ref, out, consistency_report, "camera-only+GRST+flip frame0")
+    # points and boxes did not move (undo the 3D flow: the original points come back)
+    meta = out['data_samples'].metainfo
+    X0 = apply_3d_transformation(out['inputs']['points'][:, :3].double(), 'LIDAR', meta, reverse=True)
+    np.testing.assert_allclose(np64(X0), np64(ref['points'].tensor[:, :3]), atol=2e-4)
+    assert not np.allclose(meta['lidar2cam'], ref['lidar2cam'])
+    assert meta['camrot']['max_corner_error'] == 0.0
+
+
+@pytest.mark.parametrize("before", ["grst_flip", "resize"])
+def test_augmentations_before_the_rotation(kitti_root, kitti_pkl, before, consistency_report):
+    """GlobalRotScaleTrans / RandomFlip3D / RandomResize may also run *before* CameraRotation3D."""
+    pre = ([GRST, flip(1.0)] if before == "grst_flip"
+           else [dict(type='RandomResize', scale=[(640, 192), (2560, 768)], keep_ratio=True)])
+    pipe = list(LOAD_FUSION) + pre + [ROT, PACK_FUSION]
+    out = fusion_dataset(kitti_root, kitti_pkl, pipe)[0]
+    ref = _reference(kitti_root, kitti_pkl, 0)
+    meta = out['data_samples'].metainfo
+    rec = meta['camrot']
+    assert 'absorbed_2d' in rec
+    # where H moves the original projection, after the 2D ops that ran before (absorbed into lidar2img)
+    A = np.eye(3)
+    ab = rec['absorbed_2d']
+    if ab.get('scale_factor') is not None:
+        A = np.diag([*np.ravel(ab['scale_factor'])[:2], 1.0])
+    if ab.get('flip'):
+        A = np.array([[-1.0, 0, ref['img'].shape[1]], [0, 1, 0], [0, 0, 1]]) @ A  # PointFusion's W - u
+    X_orig = np64(ref['points'].tensor[:, :3])
+    uv0, z0 = project(ref['lidar2img'], X_orig)
+    expected = apply_h(rec['H'] @ A, uv0)
+    uv_pf, _, _ = _pf_pixels(out)
+    Hn, Wn = rec['dst_shape']
+    sel = (z0 > 1.0) & (expected[:, 0] > 0) & (expected[:, 0] < Wn - 1) & (expected[:, 1] > 0) & (
+        expected[:, 1] < Hn - 1)
+    assert sel.sum() > 50
+    err = np.linalg.norm(uv_pf[sel] - expected[sel], axis=1)
+    consistency_report[f"{before} before rotation"] = dict(points=int(sel.sum()), max_px=float(err.max()))
+    assert err.max() <= 1e-3
+    assert meta.get('flip', False) is False and tuple(meta['scale_factor']) == (1.0, 1.0)
+
+
+def test_mmdet3d_fixture_frame(mmdet3d_fixture_root, consistency_report):
+    """MMDetection3D's own test fixture (its pkl, its reduced velodyne), same checks."""
+    root = mmdet3d_fixture_root
+    pkl = root / 'kitti_infos_train.pkl'
+    pipe = list(LOAD_FUSION) + [ROT, GRST, flip(1.0), PACK_FUSION]
+    out = fusion_dataset(root, pkl, pipe, pts='training/velodyne_reduced')[0]
+    ref = fusion_dataset(root, pkl, list(LOAD_FUSION), pts='training/velodyne_reduced')[0]
+    _check_alignment(ref, out, consistency_report, "mmdet3d fixture rig+GRST+flip")

@@ -1,0 +1,161 @@
+"""Mono3D (SMOKE / FCOS3D style): CameraInstance3DBoxes, cam2img with KITTI's non-zero 4th column.
+
+Oracle: the projected corners of the updated boxes (mmdet3d's own ``corners`` through the new
+cam2img) must equal the homography H applied to the original projected corners; under pitch with
+``keep_yaw`` the difference may be exactly the recorded ``max_corner_error_px`` and no more.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mmdet3d_helpers import LOAD_MONO, PACK_MONO, apply_h, mono_dataset, np64, project
+
+
+def _run(root, pkl, frame, *aug):
+    out = mono_dataset(root, pkl, list(LOAD_MONO) + list(aug) + [PACK_MONO])[frame]
+    ref = mono_dataset(root, pkl, list(LOAD_MONO))[frame]
+    return ref, out
+
+
+def _corners_px(boxes, P):
+    c = np64(boxes.corners).reshape(-1, 3)
+    uv, z = project(P, c)
+    return uv.reshape(-1, 8, 2), z.reshape(-1, 8)
+
+
+def rot(**kw):
+    return dict(dict(type='CameraRotation3D', yaw=3, pitch=3, roll=0, prob=1.0, seed=0), **kw)
+
+
+@pytest.mark.parametrize("frame", [0, 1])
+def test_pure_yaw_is_exact(kitti_root, kitti_pkl, frame, consistency_report):
+    ref, out = _run(kitti_root, kitti_pkl, frame, rot(yaw=(2.5, 2.5), pitch=0))
+    s = out['data_samples']
+    rec = s.metainfo['camrot']
+    b0, b1 = ref['gt_bboxes_3d'], s.gt_instances_3d.bboxes_3d
+    uv0, z0 = _corners_px(b0, ref['cam2img'])
+    uv1, z1 = _corners_px(b1, s.metainfo['cam2img'])
+    err = np.linalg.norm(uv1 - apply_h(rec['H'], uv0.reshape(-1, 2)).reshape(uv0.shape), axis=-1)
+    consistency_report[f"mono pure yaw frame{frame}"] = dict(max_px=float(err.max()),
+                                                            reported_m=rec['max_corner_error'])
+    assert err.max() <= 1e-3
+    assert rec['max_corner_error'] <= 1e-5        # camera 2's y axis is the label frame's y: exact
+
+
+@pytest.mark.parametrize("pitch", [3.0, -3.0])
+def test_keep_yaw_error_is_what_is_reported(kitti_root, kitti_pkl, pitch, consistency_report):
+    ref, out = _run(kitti_root, kitti_pkl, 1, rot(yaw=(3, 3), pitch=(pitch, pitch)))
+    s = out['data_samples']
+    rec = s.metainfo['camrot']
+    b0, b1 = ref['gt_bboxes_3d'], s.gt_instances_3d.bboxes_3d
+    uv0, _ = _corners_px(b0, ref['cam2img'])
+    uv1, z1 = _corners_px(b1, s.metainfo['cam2img'])
+    exp = apply_h(rec['H'], uv0.reshape(-1, 2)).reshape(uv0.shape)
+    front = z1 > 0.05
+    err = np.linalg.norm(uv1 - exp, axis=-1)[front]
+    assert err.max() <= rec['max_corner_error_px'] + 1e-3
+    assert err.max() >= rec['max_corner_error_px'] - 1e-3           # the report is tight
+    # 3D: the exact rotation of the original corners about camera 2's centre, vs the new corners
+    P2 = np64(ref['cam2img'])[:3]
+    t = np.linalg.solve(P2[:, :3], P2[:, 3])                          # rect -> camera 2: X + t (R = I)
+    c0 = np64(b0.corners) + t
+    exact = c0 @ rec['R'].T - t
+    d3 = np.linalg.norm(np64(b1.corners) - exact, axis=-1).max(-1)
+    np.testing.assert_allclose(d3, rec['corner_errors'], atol=1e-4)
+    assert abs(d3.max() - rec['max_corner_error']) < 1e-4 and rec['max_corner_error'] > 0.01
+    consistency_report[f"mono keep_yaw yaw3 pitch{pitch:+g}"] = dict(
+        max_corner_error_m=rec['max_corner_error'], max_corner_error_px=rec['max_corner_error_px'],
+        measured_px=float(err.max()), per_box_m=[round(x, 4) for x in rec['corner_errors']])
+
+
+def test_centers_depths_boxes2d_follow(kitti_root, kitti_pkl):
+    ref, out = _run(kitti_root, kitti_pkl, 1, rot())
+    s = out['data_samples']
+    b1 = s.gt_instances_3d.bboxes_3d
+    uv, z = project(s.metainfo['cam2img'], np64(b1.gravity_center))
+    np.testing.assert_allclose(np64(s.gt_instances_3d.centers_2d), uv, atol=1e-3)
+    np.testing.assert_allclose(np64(s.gt_instances_3d.depths), z, atol=1e-4)
+    # depth = z of the gravity centre in camera 2's own frame
+    P = np64(s.metainfo['cam2img'])[:3]
+    t = np.linalg.solve(P[:, :3], P[:, 3])
+    np.testing.assert_allclose(np64(s.gt_instances_3d.depths), np64(b1.gravity_center)[:, 2] + t[2], atol=1e-4)
+    # 2D boxes: the projection box of the rotated cuboid, inside the new image
+    bb = np64(s.gt_instances.bboxes)
+    h, w = s.metainfo['img_shape']
+    assert bb.shape == (len(b1), 4) and np.all(bb[:, 2] > bb[:, 0]) and np.all(bb[:, 3] > bb[:, 1])
+    assert np.all(bb[:, [0, 2]] >= -0.5) and np.all(bb[:, [0, 2]] <= w - 0.5)
+    assert out['inputs']['img'].shape[1:] == (h, w)
+
+
+def test_refit_contains_corners(kitti_root, kitti_pkl, consistency_report):
+    ref, out = _run(kitti_root, kitti_pkl, 1, rot(yaw=(3, 3), pitch=(3, 3), box_mode='refit'))
+    s = out['data_samples']
+    rec = s.metainfo['camrot']
+    b0, b1 = ref['gt_bboxes_3d'], s.gt_instances_3d.bboxes_3d
+    P2 = np64(ref['cam2img'])[:3]
+    t = np.linalg.solve(P2[:, :3], P2[:, 3])
+    exact = (np64(b0.corners) + t) @ rec['R'].T - t                    # (N, 8, 3)
+    # express the exact corners in each refit box's frame: inside (up to float32)
+    c = np64(b1.gravity_center)
+    ry = np64(b1.yaw)
+    for i in range(len(b1)):
+        d = exact[i] - c[i]
+        cs, sn = np.cos(ry[i]), np.sin(ry[i])
+        loc = np.stack([d @ [cs, 0, -sn], d[:, 1], d @ [sn, 0, cs]], 1)
+        half = np64(b1.dims)[i] / 2
+        assert np.all(np.abs(loc) <= half + 1e-4), (loc, half)
+    consistency_report["mono refit yaw3 pitch3"] = dict(max_corner_error_m=rec['max_corner_error'])
+
+
+def test_error_mode(kitti_root, kitti_pkl):
+    with pytest.raises(ValueError, match="tilts yaw-only boxes"):
+        _run(kitti_root, kitti_pkl, 1, rot(pitch=(3, 3), box_mode='error'))
+    _run(kitti_root, kitti_pkl, 1, rot(yaw=(3, 3), pitch=0, box_mode='error', error_tol=1e-5))
+
+
+def test_mirror_is_chirality_safe_and_uses_true_centre(kitti_root, kitti_pkl, consistency_report):
+    ref, out = _run(kitti_root, kitti_pkl, 0, dict(type='CameraMirror3D', prob=1.0))
+    s = out['data_samples']
+    W = ref['img'].shape[1]
+    P0, P1 = np64(ref['cam2img']), np64(s.metainfo['cam2img'])
+    assert abs(P1[0, 2] - (W - 1 - P0[0, 2])) < 1e-9                     # cx' = W-1-cx
+    b0, b1 = ref['gt_bboxes_3d'], s.gt_instances_3d.bboxes_3d
+    uv0, _ = _corners_px(b0, P0)
+    uv1, _ = _corners_px(b1, P1)
+    mirrored = uv0.copy()
+    mirrored[..., 0] = W - 1 - mirrored[..., 0]
+    # same corner set (corner indices permute under a chirality-safe mirror)
+    d = np.linalg.norm(uv1[:, :, None] - mirrored[:, None], axis=-1).min(-1)
+    assert d.max() <= 1e-3
+    img = out['inputs']['img'].numpy().transpose(1, 2, 0)
+    np.testing.assert_array_equal(img, ref['img'][:, ::-1])
+    # mmdet3d's RandomFlip3D for comparison: W - cx, P2's 4th column untouched
+    refm, outm = _run(kitti_root, kitti_pkl, 0, dict(type='RandomFlip3D', flip_ratio_bev_horizontal=1.0))
+    sm = outm['data_samples']
+    uvm, _ = _corners_px(sm.gt_instances_3d.bboxes_3d, sm.metainfo['cam2img'])
+    dm = np.linalg.norm(uvm[:, :, None] - mirrored[:, None], axis=-1).min(-1)
+    z = float(np64(b0.gravity_center)[0, 2])
+    consistency_report["mono mirror"] = dict(camrot_max_px=float(d.max()), mmdet3d_RandomFlip3D_max_px=float(dm.max()),
+                                             depth_m=z)
+    assert dm.max() > 5.0  # ~11 px at 8.4 m on frame 000000
+
+
+def test_bad_input_is_a_clear_error(kitti_root, kitti_pkl):
+    from camrot.adapters.mmdet3d import CameraRotation3D
+
+    ref = mono_dataset(kitti_root, kitti_pkl, list(LOAD_MONO))[0]
+    t = CameraRotation3D(prob=1.0, seed=0)
+    r = dict(ref)
+    r.pop('cam2img')
+    with pytest.raises(ValueError, match="needs results\\['cam2img'\\]"):
+        t(r)
+    r = dict(ref, cam2img=np64(ref['cam2img'])[:3, :3])
+    with pytest.raises(ValueError, match="is 3x3"):
+        t(r)
+    r = dict(ref)
+    r.pop('img')
+    with pytest.raises(ValueError, match="needs results\\['img'\\]"):
+        t(r)
+    with pytest.raises(ValueError, match="mode must be"):
+        CameraRotation3D(mode='lidar')
