@@ -12,8 +12,11 @@ position-like value (depth, range, points, point maps, cuboid centres, extrinsic
 s and disparity by 1/s; K, the image, masks, normals and cuboid sizes (metric, as Cube R-CNN
 predicts them) stay unchanged. A rotation about the optical centre commutes with this scaling, so
 3DRot can run in virtual space. The factor is stored in the sample (``virtual_scale``) and the
-inverse uses the stored factor: 3DRot's "expand" canvas changes the image height but not f, so
-recomputing s from the augmented image would be wrong.
+inverse uses the stored factor, so it undoes exactly what was applied even after 3DRot's
+"expand" canvas changed the image height (f unchanged): recomputing s from the augmented image
+with a fixed H_v would give a different factor. Note that s = f_v / f_eff with f_eff = f H_v / H
+the focal length of the image as the network sees it; if a pipeline resizes the image after the
+mapping, f_eff changes, and the targets should be mapped again (from metric) for the new size.
 """
 from __future__ import annotations
 

@@ -80,6 +80,13 @@ def _calculate(d: np.ndarray, p: np.ndarray) -> dict[str, float]:
     }
 
 
+def _as_hw(a: np.ndarray) -> np.ndarray:
+    """(H, W), (1, H, W) or (H, W, 1) -> (H, W)."""
+    while a.ndim > 2 and (a.shape[0] == 1 or a.shape[-1] == 1):
+        a = a[0] if a.shape[0] == 1 else a[..., 0]
+    return a
+
+
 def depth_metrics(gt: Any, pred: Any, min_depth: float = 1e-3, max_depth: float = 10.0,
                   crop: str | None = None, dataset: str = "nyu", clamp: bool = True,
                   mask: Any = None) -> dict[str, float]:
@@ -90,7 +97,7 @@ def depth_metrics(gt: Any, pred: Any, min_depth: float = 1e-3, max_depth: float 
     """
     gt = np.asarray(gt, dtype=np.float64)
     pred = np.asarray(pred, dtype=np.float64)
-    gt, pred = np.squeeze(gt), np.squeeze(pred)
+    gt, pred = _as_hw(gt), _as_hw(pred)
     if gt.shape != pred.shape or gt.ndim != 2:
         raise ValueError(f"gt and pred must be (H, W) of the same shape, got {gt.shape} and {pred.shape}")
     m = eval_mask(gt, min_depth, max_depth, crop, dataset)
