@@ -74,9 +74,10 @@ def upright_to_camera(points: np.ndarray, Rtilt: np.ndarray) -> np.ndarray:
 
 
 def camera_to_upright(points: np.ndarray, Rtilt: np.ndarray) -> np.ndarray:
-    """Camera-frame points (N, 3) -> upright frame (N, 3): ``Rtilt @ F.T @ p``."""
+    """Camera-frame points (N, 3) -> upright frame (N, 3): the exact inverse of :func:`upright_to_camera`
+    (``Rtilt @ F.T @ p`` up to the rounding of the stored Rtilt, which is not exactly orthonormal)."""
     X = np.asarray(points, dtype=np.float64)[:, :3]
-    return X @ (np.asarray(Rtilt, dtype=np.float64) @ F_UPRIGHT_TO_CAM.T).T
+    return X @ np.linalg.inv(F_UPRIGHT_TO_CAM @ np.asarray(Rtilt, dtype=np.float64).T).T
 
 
 @dataclass

@@ -1,0 +1,275 @@
+"""Monocular depth pipelines in the mmseg style (Monocular-Depth-Estimation-Toolbox, BTS).
+
+A pipeline step takes a ``results`` dict and returns it. Keys used here:
+``img`` (H, W, C), ``depth_fields`` (names of the depth maps, e.g. ``["depth_gt"]``, metres, 0 =
+invalid), ``cam_intrinsic`` (3x3 nested list), ``img_shape``; optionally ``seg_fields``.
+
+:class:`CamRot3D` applies a random camrot rotation to the image, updates *every* depth field
+with the z-value update (``warp_depth``) and writes the new intrinsics. It needs the correct K
+of the image it receives, which the toolbox does not provide:
+
+- the toolbox's NYU ``cam_intrinsic`` is malformed: ``[[fx, 0, cx], [fy, 0, cy], [0, 0, 1]]``
+  (fy sits at [1][0]); :func:`fix_cam_intrinsic` repairs it;
+- its ``NYUCrop`` ([45:472, 43:608]) and ``RandomCrop`` never update K.
+
+So build K from fx, fy, cx, cy plus the crops applied before this step (``intrinsics=`` and
+``crops=`` arguments, or :func:`camera_after_crops`). Once a camrot step has run, it stores the
+correct camera in ``results["camrot_K"]``; :class:`CropWithIntrinsics` /
+:class:`RandomCropWithIntrinsics` are drop-in crops that keep it (and ``cam_intrinsic``) right.
+
+Recipe (docs/depth.md): insert after ``NYUCrop`` and before ``RandomFlip`` / ``RandomCrop`` /
+``ColorAug``, with the paper's p = 0.7 and the "2-2-5" schedule (``preset="nyu_bts"``).
+The classes register in mmseg's / mmcv's / the toolbox's registry when one is importable.
+"""
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import logging
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..geometry.camera import Camera
+from ..io.nyu import NYU_CAM_IN
+from ..policy import RandomCameraRotation, preset as make_preset
+
+log = logging.getLogger(__name__)
+
+#: The toolbox's NYUCrop as (x0, y0, width, height): img[45:472, 43:608].
+NYU_CROP = (43, 45, 565, 427)
+#: Key under which the correct current camera K (3x3 float64) is kept in ``results``.
+K_KEY = "camrot_K"
+
+
+def fix_cam_intrinsic(cam_intrinsic: Any) -> np.ndarray:
+    """A well-formed K (3, 3) from what depth pipelines carry.
+
+    Accepts a proper 3x3 K, the toolbox's malformed NYU layout ``[[fx, 0, cx], [fy, 0, cy], [0, 0, 1]]``,
+    a 3x4 projection ``K [I | t]`` (KITTI P2; its K part), or ``[fx, fy, cx, cy]``.
+    """
+    a = np.asarray(cam_intrinsic, dtype=np.float64)
+    if a.shape == (4,):
+        fx, fy, cx, cy = a
+        return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    if a.shape == (3, 4):
+        a = a[:, :3]
+    if a.shape != (3, 3):
+        raise ValueError(f"cam_intrinsic must be 3x3, 3x4 or [fx, fy, cx, cy], got shape {a.shape}")
+    if a[1, 1] == 0 and a[1, 0] > 0 and a[0, 1] == 0:       # the toolbox's NYU layout
+        return np.array([[a[0, 0], 0.0, a[0, 2]], [0.0, a[1, 0], a[1, 2]], [0.0, 0.0, 1.0]])
+    return Camera(a, 1, 1).K.copy()                           # validates (upper-triangular, f > 0)
+
+
+def camera_after_crops(K: Any, width: int, height: int, crops: Sequence[Sequence[int]] = ()) -> Camera:
+    """The camera of an image of size (width, height) with intrinsics K after ``crops``.
+
+    Each crop is ``(x0, y0, w, h)`` (``img[y0:y0+h, x0:x0+w]``), applied in order, e.g.
+    ``camera_after_crops(fix_cam_intrinsic(nyu_K), 640, 480, [NYU_CROP])``.
+    """
+    cam = Camera(fix_cam_intrinsic(K), width, height)
+    for c in crops:
+        x0, y0, w, h = (int(v) for v in c)
+        cam = cam.cropped(x0, y0, w, h)
+    return cam
+
+
+def nyu_toolbox_camera(cam_in: Sequence[float] = NYU_CAM_IN) -> Camera:
+    """NYU's camera after the toolbox's NYUCrop: 565x427, cx, cy shifted by (43, 45)."""
+    return camera_after_crops(cam_in, 640, 480, [NYU_CROP])
+
+
+def _image_size(results: dict) -> tuple[int, int]:
+    img = results["img"]
+    return int(img.shape[1]), int(img.shape[0])
+
+
+def current_camera(results: dict, intrinsics: Any = None, crops: Sequence[Sequence[int]] = (),
+                   source_size: tuple[int, int] | None = None) -> Camera:
+    """The correct camera of ``results["img"]``.
+
+    Priority: ``results["camrot_K"]`` (kept right by camrot steps), then ``intrinsics`` (fx, fy,
+    cx, cy or 3x3, for the uncropped source of size ``source_size``) followed by ``crops``, then
+    ``results["cam_intrinsic"]`` (repaired) followed by ``crops``.
+    """
+    w, h = _image_size(results)
+    if results.get(K_KEY) is not None:
+        return Camera(results[K_KEY], w, h)
+    raw = intrinsics if intrinsics is not None else results.get("cam_intrinsic")
+    if raw is None:
+        raise KeyError("no intrinsics: pass intrinsics=(fx, fy, cx, cy) or provide results['cam_intrinsic']")
+    K = fix_cam_intrinsic(raw)
+    if crops:
+        sw, sh = source_size or (int(crops[0][0] + crops[0][2]), int(crops[0][1] + crops[0][3]))
+        cam = camera_after_crops(K, sw, sh, crops)
+    else:
+        cam = Camera(K, w, h)
+    if cam.size != (w, h):
+        raise ValueError(f"the image is {w}x{h} but the intrinsics after crops describe {cam.width}x{cam.height}; "
+                         "check the crops= argument")
+    return Camera(cam.K, w, h)
+
+
+def _set_camera(results: dict, K: np.ndarray, shape: tuple[int, ...]) -> None:
+    results[K_KEY] = np.array(K, dtype=np.float64)
+    results["cam_intrinsic"] = np.asarray(K, dtype=np.float64).tolist()
+    results["img_shape"] = tuple(shape)
+    if "depth_shape" in results:
+        results["depth_shape"] = tuple(shape[:2])
+
+
+class CamRot3D:
+    """3DRot for mmseg-style depth pipelines: image, every depth field and K, in lockstep.
+
+    Args:
+        preset: a camrot preset name (default ``"nyu_bts"``: p=0.7, yaw ±2°, pitch ±2°, roll ±5°).
+        policy: an explicit :class:`camrot.RandomCameraRotation` (overrides ``preset``).
+        intrinsics: (fx, fy, cx, cy) or 3x3 of the *uncropped* source image; default: repair
+            ``results["cam_intrinsic"]``.
+        crops: crops ``(x0, y0, w, h)`` applied to the image before this step that K does not know
+            about, e.g. ``[NYU_CROP]`` after the toolbox's NYUCrop.
+        source_size: (width, height) of the uncropped source (default: inferred from the first crop).
+        img_fill, depth_fill: values for canvas pixels outside the source footprint (depth 0 = invalid).
+        seed: policy seed (reproducible, DataLoader-worker safe); ``**overrides`` go to the preset
+            (``p``, ``yaw``, ``pitch``, ``roll``, ``mirror``, ``canvas``, ...).
+
+    Adds ``camrot_K`` (correct 3x3), ``camrot_valid_mask`` and ``camrot_transform``; rewrites
+    ``cam_intrinsic`` (well-formed), ``img_shape`` and ``depth_shape``.
+    """
+
+    def __init__(self, preset: str = "nyu_bts", policy: RandomCameraRotation | None = None,
+                 intrinsics: Any = None, crops: Sequence[Sequence[int]] = (),
+                 source_size: tuple[int, int] | None = None, img_fill: float = 0, depth_fill: float = 0,
+                 seed: int | None = None, **overrides: Any) -> None:
+        self.policy = policy if policy is not None else make_preset(preset, seed=seed, **overrides)
+        if not isinstance(self.policy, RandomCameraRotation):
+            raise TypeError(f"policy must be a RandomCameraRotation, got {type(self.policy).__name__}")
+        self.intrinsics = intrinsics
+        self.crops = [tuple(int(v) for v in c) for c in crops]
+        self.source_size = source_size
+        self.img_fill, self.depth_fill = img_fill, depth_fill
+
+    def __call__(self, results: dict) -> dict:
+        cam = current_camera(results, self.intrinsics, self.crops, self.source_size)
+        T = self.policy.sample_transform(cam)
+        return apply_transform(results, T, self.img_fill, self.depth_fill)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(policy={self.policy!r}, crops={self.crops})"
+
+
+def apply_transform(results: dict, T: Any, img_fill: float = 0, depth_fill: float = 0) -> dict:
+    """Apply a deterministic :class:`camrot.CameraTransform` to an mmseg-style ``results`` dict (in place)."""
+    img = results["img"]
+    if (img.shape[1], img.shape[0]) != T.src.size:
+        raise ValueError(f"results['img'] is {img.shape[1]}x{img.shape[0]} but the transform's source is "
+                         f"{T.src.width}x{T.src.height}")
+    results["img"] = T.warp_image(img, fill=img_fill)
+    for key in results.get("depth_fields", []):
+        d = results[key]
+        if d.ndim == 3 and d.shape[2] == 1:
+            results[key] = T.warp_depth(d[..., 0], fill=depth_fill)[..., None]
+        else:
+            results[key] = T.warp_depth(d, fill=depth_fill)
+    for key in results.get("seg_fields", []):
+        results[key] = T.warp_segmentation(results[key], fill=255)
+    _set_camera(results, T.dst.K, results["img"].shape)
+    results["camrot_valid_mask"] = T.valid_mask()
+    results["camrot_transform"] = T
+    return results
+
+
+class CropWithIntrinsics:
+    """A fixed crop ``(x0, y0, w, h)`` of ``img`` and every depth field, with K updated (e.g. NYUCrop)."""
+
+    def __init__(self, crop: Sequence[int] = NYU_CROP, intrinsics: Any = None) -> None:
+        self.crop = tuple(int(v) for v in crop)
+        self.intrinsics = intrinsics
+
+    def __call__(self, results: dict) -> dict:
+        cam = current_camera(results, self.intrinsics)
+        x0, y0, w, h = self.crop
+        return _crop(results, cam, x0, y0, w, h)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(crop={self.crop})"
+
+
+class RandomCropWithIntrinsics:
+    """The toolbox's RandomCrop ``crop_size=(h, w)`` that also updates K (``cam_intrinsic``, ``camrot_K``)."""
+
+    def __init__(self, crop_size: Sequence[int], intrinsics: Any = None, seed: int | None = None) -> None:
+        self.crop_size = (int(crop_size[0]), int(crop_size[1]))
+        self.intrinsics = intrinsics
+        self.rng = np.random.default_rng(seed) if seed is not None else None
+
+    def __call__(self, results: dict) -> dict:
+        cam = current_camera(results, self.intrinsics)
+        H, W = results["img"].shape[:2]
+        h, w = self.crop_size
+        draw = self.rng.integers if self.rng is not None else np.random.randint  # toolbox: np.random
+        y0 = int(draw(0, max(H - h, 0) + 1))
+        x0 = int(draw(0, max(W - w, 0) + 1))
+        return _crop(results, cam, x0, y0, min(w, W), min(h, H))
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(crop_size={self.crop_size})"
+
+
+def _crop(results: dict, cam: Camera, x0: int, y0: int, w: int, h: int) -> dict:
+    H, W = results["img"].shape[:2]
+    if x0 < 0 or y0 < 0 or x0 + w > W or y0 + h > H:
+        raise ValueError(f"crop ({x0}, {y0}, {w}, {h}) does not fit the {W}x{H} image")
+    new = cam.cropped(x0, y0, w, h)
+    results["img"] = results["img"][y0:y0 + h, x0:x0 + w, ...]
+    for key in list(results.get("depth_fields", [])) + list(results.get("seg_fields", [])):
+        results[key] = results[key][y0:y0 + h, x0:x0 + w, ...]
+    if "camrot_valid_mask" in results:
+        results["camrot_valid_mask"] = results["camrot_valid_mask"][y0:y0 + h, x0:x0 + w]
+    _set_camera(results, new.K, results["img"].shape)
+    return results
+
+
+# -- optional registration ------------------------------------------------------------------
+
+_REGISTRIES = (("mmseg.registry", "TRANSFORMS"), ("mmcv.transforms.builder", "TRANSFORMS"),
+               ("mmseg.datasets.builder", "PIPELINES"), ("depth.datasets.builder", "PIPELINES"))
+EXPORTED = ("CamRot3D", "CropWithIntrinsics", "RandomCropWithIntrinsics", "Rot2D")
+
+
+def register(registry: Any = None) -> list[str]:
+    """Register the transforms in ``registry`` (anything with ``register_module``), or in every
+    importable one of mmseg 1.x / mmcv 2.x / mmseg 0.x / the toolbox's ``depth`` package.
+
+    Returns the registries used ("module.NAME"). Never raises for a missing framework.
+    """
+    from ..baselines import Rot2D
+
+    classes = {"CamRot3D": CamRot3D, "CropWithIntrinsics": CropWithIntrinsics,
+               "RandomCropWithIntrinsics": RandomCropWithIntrinsics, "Rot2D": Rot2D}
+    targets: list[tuple[str, Any]] = []
+    if registry is not None:
+        targets.append((type(registry).__name__, registry))
+    else:
+        for mod_name, attr in _REGISTRIES:
+            top = mod_name.split(".")[0]
+            try:
+                if importlib.util.find_spec(top) is None:
+                    continue
+                mod = importlib.import_module(mod_name)
+                targets.append((f"{mod_name}.{attr}", getattr(mod, attr)))
+            except Exception as e:  # a broken or unrelated install must not break camrot
+                log.debug("camrot: not registering in %s: %s", mod_name, e)
+    used = []
+    for name, reg in targets:
+        for cls_name, cls in classes.items():
+            try:
+                if getattr(reg, "get", lambda _n: None)(cls_name) is None:
+                    reg.register_module(name=cls_name, module=cls)
+            except Exception as e:
+                log.debug("camrot: could not register %s in %s: %s", cls_name, name, e)
+        used.append(name)
+    return used
+
+
+REGISTERED = register()

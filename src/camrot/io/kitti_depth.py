@@ -1,0 +1,82 @@
+"""KITTI depth (the depth-completion / Eigen-split format): uint16 PNG, metres = value / 256, 0 = invalid.
+
+The camera is taken from the frame's calib file through :func:`camrot.io.kitti.camera2`
+(P2 decomposed, so K is camera 2's and depth is z in camera 2's own frame).
+:func:`lidar_depth_map` builds such a map from a velodyne scan, the way KITTI's ground truth
+is made (projected LiDAR, nearest return per pixel).
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..geometry.camera import Camera
+from .kitti import atomic_write, camera2, lidar_to_rect, read_calib, read_image
+
+PathLike = str | os.PathLike
+KITTI_DEPTH_SCALE = 256.0
+
+
+def read_depth(path: PathLike) -> np.ndarray:
+    """KITTI uint16 depth PNG -> (H, W) float32 metres (value / 256), 0 = invalid."""
+    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if raw is None:
+        raise FileNotFoundError(f"cannot read depth {path}")
+    if raw.dtype != np.uint16 or raw.ndim != 2:
+        raise ValueError(f"{path}: expected a single-channel uint16 PNG, got {raw.dtype} {raw.shape}")
+    return (raw.astype(np.float32) / np.float32(KITTI_DEPTH_SCALE)).astype(np.float32)
+
+
+def write_depth(path: PathLike, depth_m: np.ndarray) -> None:
+    """(H, W) metres -> KITTI uint16 PNG (rounded value * 256; 0 / NaN = invalid)."""
+    d = np.nan_to_num(np.asarray(depth_m, np.float64))
+    raw = np.clip(np.rint(d * KITTI_DEPTH_SCALE), 0, 65535).astype(np.uint16)
+    ok, buf = cv2.imencode(".png", raw)
+    if not ok:
+        raise ValueError("PNG encoding failed")
+    atomic_write(path, buf.tobytes())
+
+
+def lidar_depth_map(points_lidar: np.ndarray, calib: dict[str, np.ndarray], width: int,
+                    height: int) -> np.ndarray:
+    """Sparse z-depth (H, W) float32 in camera 2's frame from LiDAR points (N, 3+), nearest return per pixel."""
+    cam, R, t = camera2(calib, width, height)
+    Tr = lidar_to_rect(calib)
+    X = np.asarray(points_lidar, np.float64)[:, :3] @ Tr[:3, :3].T + Tr[:3, 3]
+    X = X @ R.T + t
+    X = X[X[:, 2] > 0.1]
+    uv, z = cam.project(X)
+    ij = np.rint(uv).astype(np.int64)
+    ok = (ij[:, 0] >= 0) & (ij[:, 0] < width) & (ij[:, 1] >= 0) & (ij[:, 1] < height)
+    ij, z = ij[ok], z[ok]
+    order = np.argsort(-z)          # far first, so the nearest return is written last
+    out = np.zeros((height, width), np.float32)
+    out[ij[order, 1], ij[order, 0]] = z[order]
+    return out
+
+
+@dataclass
+class KittiDepthFrame:
+    """RGB uint8 (H, W, 3), depth float32 metres (H, W) in camera 2's frame, camera 2."""
+    image: np.ndarray
+    depth: np.ndarray
+    camera: Camera
+    name: str = ""
+
+    @property
+    def K(self) -> np.ndarray:
+        return self.camera.K
+
+
+def load_frame(image_path: PathLike, depth_path: PathLike, calib_path: PathLike) -> KittiDepthFrame:
+    """Image + KITTI depth PNG + object-style calib (P2 decomposed for K)."""
+    img = read_image(image_path)
+    depth = read_depth(depth_path)
+    if depth.shape != img.shape[:2]:
+        raise ValueError(f"{depth_path}: depth {depth.shape} and image {img.shape[:2]} differ in size")
+    cam = camera2(read_calib(calib_path), img.shape[1], img.shape[0])[0]
+    return KittiDepthFrame(img, depth, cam, Path(image_path).stem)

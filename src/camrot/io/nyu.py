@@ -1,0 +1,82 @@
+"""NYU Depth v2 frames (the Metric3D / BTS layout): RGB jpg, uint16 depth PNG (mm), ``cam_in``.
+
+``nyu_annotations.json``: ``{"files": [{"rgb", "depth", "cam_in": [fx, fy, cx, cy], "depth_scale"}]}``,
+paths relative to the JSON's folder. Depth metres = value / depth_scale (1000), 0 = invalid.
+The images have NYU's usual white border (the toolbox's NYUCrop removes it, see
+:mod:`camrot.adapters.depth`).
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..geometry.camera import Camera
+from .kitti import read_image
+
+PathLike = str | os.PathLike
+
+#: The NYU Depth v2 Kinect colour camera, [fx, fy, cx, cy] (640x480), as in nyu_annotations.json
+#: and the Monocular-Depth-Estimation-Toolbox.
+NYU_CAM_IN = (518.8579, 519.46961, 325.58245, 253.73617)
+NYU_SIZE = (640, 480)
+
+
+def nyu_camera(cam_in: tuple[float, float, float, float] = NYU_CAM_IN, width: int = 640,
+               height: int = 480) -> Camera:
+    """The camera of a full NYU frame from ``cam_in = [fx, fy, cx, cy]``."""
+    fx, fy, cx, cy = (float(v) for v in cam_in)
+    return Camera.from_fxfycxcy(fx, fy, cx, cy, width, height)
+
+
+def read_depth(path: PathLike, depth_scale: float = 1000.0) -> np.ndarray:
+    """uint16 depth PNG -> (H, W) float32 metres (value / depth_scale), 0 = invalid."""
+    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if raw is None:
+        raise FileNotFoundError(f"cannot read depth {path}")
+    if raw.dtype != np.uint16 or raw.ndim != 2:
+        raise ValueError(f"{path}: expected a single-channel uint16 PNG, got {raw.dtype} {raw.shape}")
+    return (raw.astype(np.float32) / np.float32(depth_scale)).astype(np.float32)
+
+
+@dataclass
+class NYUFrame:
+    """RGB uint8 (H, W, 3), depth float32 metres (H, W), and the camera."""
+    image: np.ndarray
+    depth: np.ndarray
+    camera: Camera
+    name: str = ""
+
+    @property
+    def K(self) -> np.ndarray:
+        return self.camera.K
+
+
+def read_annotations(path: PathLike) -> list[dict]:
+    """The ``files`` list of nyu_annotations.json."""
+    d = json.loads(Path(path).read_text())
+    files = d.get("files") if isinstance(d, dict) else None
+    if not isinstance(files, list):
+        raise ValueError(f"{path}: expected {{'files': [...]}}")
+    return files
+
+
+def load_frame(annotations: PathLike, index: int = 0) -> NYUFrame:
+    """Frame ``index`` of an nyu_annotations.json (paths relative to its folder)."""
+    annotations = Path(annotations)
+    entry = read_annotations(annotations)[index]
+    root = annotations.parent
+    img = read_image(root / entry["rgb"])
+    depth = read_depth(root / entry["depth"], float(entry.get("depth_scale", 1000.0)))
+    if depth.shape != img.shape[:2]:
+        raise ValueError(f"{entry['depth']}: depth {depth.shape} and image {img.shape[:2]} differ in size")
+    cam = nyu_camera(entry.get("cam_in", NYU_CAM_IN), img.shape[1], img.shape[0])
+    return NYUFrame(img, depth, cam, Path(entry["rgb"]).stem)
+
+
+def load_frames(annotations: PathLike) -> list[NYUFrame]:
+    return [load_frame(annotations, i) for i in range(len(read_annotations(annotations)))]
