@@ -2,8 +2,8 @@
 
 A dataset is a list of keys plus ``load(key) -> Sample``, everything expressed in the camera's
 own frame (origin at the optical centre). KITTI goes through :mod:`camrot.io.kitti`. Omni3D and
-NYU use :mod:`camrot.io.omni3d` / :mod:`camrot.io.nyu` when those exist; until they land the
-minimal readers below parse the files directly.
+Omni3D goes through :mod:`camrot.io.omni3d`; NYU parses nyu_annotations.json here and reads depth
+with :mod:`camrot.io.nyu` when it is installed.
 """
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from ..geometry.camera import Camera
-from ..geometry.cuboids import cuboid_corners, omni3d_extent
+from ..geometry.cuboids import cuboid_corners
 from ..io import kitti
 
 FORMATS = ("kitti", "omni3d", "nyu")
@@ -108,39 +108,48 @@ class Omni3DDataset:
     fmt = "omni3d"
 
     def __init__(self, path: str | Path, with_points: bool = True) -> None:
+        from ..io.omni3d import read_omni3d
+
         self.json_path = omni3d_json(path)
         self.root = self.json_path.parent
-        self.data = json.loads(self.json_path.read_text())
-        self.images = {str(im["id"]): im for im in self.data["images"]}
-        self.keys = list(self.images)
-        self.anns: dict[str, list[dict]] = {k: [] for k in self.keys}
-        for a in self.data["annotations"]:
-            self.anns.setdefault(str(a["image_id"]), []).append(a)
+        self.dataset = read_omni3d(self.json_path)
+        self.records = {str(r["id"]): r for r in self.dataset.records()}
+        self.keys = list(self.records)
         self.with_points = with_points
 
     def load(self, key: str) -> Sample:
-        im = self.images[key]
-        img = read_rgb(self.root / im["file_path"])
-        cam = Camera(im["K"], im["width"], im["height"])
-        anns = [a for a in self.anns.get(key, []) if a.get("valid3D", True) and "R_cam" in a]
-        if anns:
-            R = np.array([a["R_cam"] for a in anns], float)
-            center = np.array([a["center_cam"] for a in anns], float)
-            size = omni3d_extent(np.array([a["dimensions"] for a in anns], float))
-            corners = (np.array([a["bbox3D_cam"] for a in anns], float)
-                       if all("bbox3D_cam" in a for a in anns) else None)
-            box2d = (np.array([a["bbox2D_proj"] for a in anns], float)
-                     if all(a.get("bbox2D_proj") is not None for a in anns) else None)
-        else:
-            R, center, size, corners, box2d = np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3)), None, None
+        from ..io.omni3d import cuboid_arrays, image_camera
+
+        rec = self.records[key]
+        img = read_rgb(self.root / rec["file_path"])
+        cam = image_camera(rec)
+        anns = rec["annotations"]
+        c = cuboid_arrays(anns)
+        v = c["valid"]
+        anns = [a for a, ok in zip(anns, v) if ok]
+        box2d = None
+        if anns and all("bbox2D_proj" in a for a in anns):
+            box2d = np.array([a["bbox2D_proj"] for a in anns], float)
+        has_corners = bool(anns) and all("bbox3D_cam" in a for a in anns)
         pts = None
-        if self.with_points and im.get("points_path") and (self.root / im["points_path"]).exists():
-            pts = np.load(self.root / im["points_path"])[:, :3].astype(np.float64)
-        return Sample(key, img, cam, dict(R=R, center=center, size=size), [a.get("category_name", "") for a in anns],
-                      box2d, "projected", None, corners, pts, None, (im, anns))
+        if self.with_points and rec.get("points_path") and (self.root / rec["points_path"]).exists():
+            pts = np.load(self.root / rec["points_path"])[:, :3].astype(np.float64)
+            if "Rtilt" in rec:  # SUN RGB-D point files are in the upright frame, not the camera's
+                from ..io.sunrgbd import upright_to_camera
+                pts = upright_to_camera(pts, np.asarray(rec["Rtilt"], float))
+        return Sample(key, img, cam, dict(R=c["R"][v], center=c["center"][v], size=c["extent"][v]),
+                      [a.get("category_name", "") for a in anns], box2d, "projected", None,
+                      c["corners"][v] if has_corners else None, pts, None, rec)
 
 
 # -- NYU --------------------------------------------------------------------------
+
+def _read_depth_png(path: Path, depth_scale: float) -> np.ndarray:
+    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if raw is None:
+        raise FileNotFoundError(f"cannot read depth {path}")
+    return raw.astype(np.float32) / np.float32(depth_scale)
+
 
 class NYUDataset:
     fmt = "nyu"
@@ -160,10 +169,11 @@ class NYUDataset:
         img = read_rgb(self.root / f["rgb"])
         fx, fy, cx, cy = f["cam_in"]
         cam = Camera.from_fxfycxcy(fx, fy, cx, cy, img.shape[1], img.shape[0])
-        raw = cv2.imread(str(self.root / f["depth"]), cv2.IMREAD_UNCHANGED)
-        if raw is None:
-            raise FileNotFoundError(f"cannot read depth {self.root / f['depth']}")
-        depth = raw.astype(np.float32) / float(f.get("depth_scale", 1000.0))
+        try:  # camrot.io.nyu when it exists
+            from ..io.nyu import read_depth
+        except ImportError:
+            read_depth = _read_depth_png
+        depth = read_depth(self.root / f["depth"], float(f.get("depth_scale", 1000.0)))
         return Sample(key, img, cam, None, [], None, "", None, None, None, depth, f)
 
 
