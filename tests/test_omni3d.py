@@ -291,3 +291,20 @@ def test_augment_reproducible_and_clip_helper(frame):
     assert out.tolist() == [[-0.5, -0.5, 9.5, 9.5]]
     with pytest.raises(ValueError, match="source camera"):
         transform_record(rec, img, camrot.identity(camrot.Camera(np.diag([500.0, 500, 1]), 64, 48)))
+
+
+def test_virtual_depth_follows_the_canvas(frame):
+    from camrot.adapters.omni3d import record_virtual_depth
+
+    _, _, rec, img, _ = frame
+    z = np.array([a["center_cam"][2] for a in rec["annotations"]])
+    zv = record_virtual_depth(rec)
+    assert np.allclose(zv, z * 512 / 529.5)                       # H_v = H: only the focal ratio
+    assert np.allclose(record_virtual_depth(rec, zv, inverse=True), z)
+    out = transform_record(rec, img, camrot.rotation(image_camera(rec), yaw=10, pitch=5, roll=5)).record
+    z2 = np.array([a["center_cam"][2] for a in out["annotations"]])
+    # the network resizes the expanded canvas to 512 rows: same f, new H -> a different factor
+    zv2 = record_virtual_depth(out, input_height=512)
+    assert np.allclose(zv2, z2 * (512 / out["K"][1][1]) * (out["height"] / 512))
+    assert np.allclose(record_virtual_depth(out, zv2, input_height=512, inverse=True), z2)
+    assert out["height"] != rec["height"]

@@ -38,6 +38,7 @@ import numpy as np
 
 from ..geometry.camera import Camera
 from ..geometry.cuboids import clipped_projection_boxes, cuboid_corners, omni3d_extent
+from ..geometry.virtual import VIRTUAL_FOCAL, from_virtual_depth, to_virtual_depth
 from ..io.omni3d import BOX_FIELDS, UNKNOWN, image_camera, is_unknown
 from ..policy import RandomCameraRotation
 from ..transform import CameraTransform
@@ -317,29 +318,19 @@ def cubercnn_flip_error(record: dict) -> dict[str, np.ndarray]:
     return dict(metres=np.linalg.norm(X_cube - X_true, axis=1), depth=z, pose_matches=match)
 
 
-def record_virtual_depth(record: dict, depth: Any = None, virtual_focal: float = 512.0,
-                         virtual_height: float | None = None, inverse: bool = False) -> np.ndarray:
+def record_virtual_depth(record: dict, depth: Any = None, virtual_focal: float = VIRTUAL_FOCAL,
+                         input_height: float | None = None, inverse: bool = False) -> np.ndarray:
     """Cube R-CNN virtual depth of a record's objects (or of ``depth``), for its *current* canvas.
 
-    Uses :mod:`camrot.geometry.virtual` with the record's ``fy`` and ``height``; call it after
-    :func:`transform_record` so targets follow the new K and canvas. ``inverse=True`` maps
-    virtual depth back to metric depth. ``virtual_height`` defaults to the record's height.
+    Delegates to :mod:`camrot.geometry.virtual` (``z_v = z (f_v / f)(H / H_v)``) with f = the
+    record's fy and H = its height; call it on the record *returned by* :func:`transform_record`,
+    so the targets follow the new K and canvas (the expand canvas changes H, not f).
+    ``input_height`` is H_v, the height the network sees after its own resize (default H: no
+    resize). ``inverse=True`` maps virtual depth back to metric depth.
+    Returns (N,) for the record's objects with a known ``center_cam`` (or ``depth``'s shape).
     """
-    from ..geometry import virtual as _virtual  # written by the core team; no local formula
-
     cam = image_camera(record)
     if depth is None:
         depth = [a["center_cam"][2] for a in record.get("annotations", []) if not is_unknown(a.get("center_cam"))]
-    z = np.asarray(depth, dtype=np.float64)
-    Hv = float(cam.height if virtual_height is None else virtual_height)
-    fn = _virtual_fn(_virtual, inverse)
-    return np.asarray(fn(z, cam.fy, cam.height, virtual_focal, Hv), dtype=np.float64)
-
-
-def _virtual_fn(mod: Any, inverse: bool) -> Any:
-    names = (("real_depth", "from_virtual_depth", "virtual_to_real", "metric_depth", "inverse_virtual_depth")
-             if inverse else ("virtual_depth", "to_virtual_depth", "real_to_virtual"))
-    for n in names:
-        if hasattr(mod, n):
-            return getattr(mod, n)
-    raise ImportError(f"camrot.geometry.virtual has none of {names}")
+    fn = from_virtual_depth if inverse else to_virtual_depth
+    return np.asarray(fn(depth, cam.fy, cam.height, virtual_focal, input_height), dtype=np.float64)
