@@ -137,14 +137,25 @@ class CameraTransform:
             return np.ascontiguousarray(np.flip(a, self._flip)) if self._flip else a.copy()
         return cvb.warp(a, self.H, self.H_inv, self.dst_size, interpolation, fill)
 
+    @cached_property
+    def _band(self) -> tuple[np.ndarray, np.ndarray] | None:
+        return cvb.edge_band(self.H, self.H_inv, (self.src.width, self.src.height), self.dst_size)
+
     def warp_image(self, img: np.ndarray, interpolation: cvb.Interpolation = "bilinear",
-                   fill: Any = 0) -> np.ndarray:
+                   fill: Any = 0, exact_border: bool = False) -> np.ndarray:
         """Image or feature map (H, W[, C]) -> (H', W'[, C]), same dtype, any channel count.
 
-        Inverse warp; destination pixels outside the source footprint (or behind the source
-        camera) get ``fill`` and are False in :meth:`valid_mask`.
+        Inverse warp. Destination pixels outside the source footprint (or behind the source
+        camera) get ``fill`` and are False in :meth:`valid_mask`. As in any constant-border
+        warp, bilinear/bicubic windows that straddle the footprint edge mix edge pixels with
+        ``fill`` in a band of about one pixel on both sides of the edge; ``exact_border=True``
+        resets the outer side of that band to exactly ``fill`` (about +35% time at 640x480).
         """
-        return self._warp(self._check_dense("image", img), interpolation, fill)
+        a = self._check_dense("image", img)
+        out = self._warp(a, interpolation, fill)
+        if exact_border and interpolation != "nearest" and self._flip is None:
+            cvb.clear_outside(out, self.H, self.H_inv, (self.src.width, self.src.height), self._band, fill)
+        return out
 
     def warp_mask(self, mask: np.ndarray, fill: Any = 0) -> np.ndarray:
         """Binary or label mask (H, W[, C]), nearest, same dtype (bool supported)."""

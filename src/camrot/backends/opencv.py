@@ -39,13 +39,74 @@ def behind_mask(H_inv: np.ndarray, width: int, height: int) -> np.ndarray | None
 
 def _cv_warp(img: np.ndarray, H: np.ndarray, size: tuple[int, int], flag: int, fill: Any) -> np.ndarray:
     border = fill if np.ndim(fill) else (float(fill),) * 4
-    if img.ndim == 3 and img.shape[2] > 4 and flag == cv2.INTER_CUBIC:
+    if img.ndim == 3 and img.shape[2] > 4:  # OpenCV's >4-channel paths differ (and bicubic fails): chunk
         parts = [_cv_warp(img[..., i:i + 4], H, size, flag, fill) for i in range(0, img.shape[2], 4)]
         return np.concatenate([p if p.ndim == 3 else p[..., None] for p in parts], axis=2)
     out = cv2.warpPerspective(img, H, size, flags=flag, borderMode=cv2.BORDER_CONSTANT, borderValue=border)
     if img.ndim == 3 and out.ndim == 2:
         out = out[..., None]
     return out
+
+
+def _outside(H_inv: np.ndarray, src_size: tuple[int, int], u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Destination pixels (u, v) whose source location is outside [-0.5, W-0.5) x [-0.5, H-0.5) or behind."""
+    Hi = np.asarray(H_inv, dtype=np.float64)
+    x = Hi[0, 0] * u + Hi[0, 1] * v + Hi[0, 2]
+    y = Hi[1, 0] * u + Hi[1, 1] * v + Hi[1, 2]
+    w = Hi[2, 0] * u + Hi[2, 1] * v + Hi[2, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x, y = x / w, y / w
+        return ~((w > 0) & (x >= -0.5) & (x < src_size[0] - 0.5) & (y >= -0.5) & (y < src_size[1] - 0.5))
+
+
+def _crossings(q: np.ndarray, n: int, axis: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Lines ``coord[axis] = 0..n-1`` that cross the convex quad q (4, 2): (line index, lo, hi) of the crossing."""
+    a, b = q, np.roll(q, -1, 0)
+    lo_c, hi_c = int(np.ceil(q[:, axis].min())), int(np.floor(q[:, axis].max()))
+    s = np.arange(max(lo_c, 0), min(hi_c, n - 1) + 1, dtype=np.float64)[:, None]
+    da = b[:, axis] - a[:, axis]
+    safe = np.where(da == 0, 1.0, da)
+    t = (s - a[:, axis]) / safe
+    x = a[:, 1 - axis] + t * (b[:, 1 - axis] - a[:, 1 - axis])
+    hit = (t >= 0) & (t <= 1) & (da != 0)
+    return s[:, 0].astype(np.int64), np.where(hit, x, np.inf).min(1), np.where(hit, x, -np.inf).max(1)
+
+
+def edge_band(H: np.ndarray, H_inv: np.ndarray, src_size: tuple[int, int],
+              size: tuple[int, int], radius: int = 2) -> tuple[np.ndarray, np.ndarray] | None:
+    """(rows, cols) of destination pixels just outside the footprint, where interpolation leaks.
+
+    The footprint is a convex quad in the destination (the warped outer corners). Along each
+    row and column the pixels within ``radius`` of its edge and outside it are listed, plus
+    the exact-tested pixels around its vertices. None when part of the canvas is behind the
+    source camera (the footprint is then not a bounded quad).
+    """
+    if behind_mask(H_inv, *size) is not None:
+        return None
+    W, Hh = src_size
+    c = np.array([[-0.5, -0.5, 1], [W - 0.5, -0.5, 1], [W - 0.5, Hh - 0.5, 1], [-0.5, Hh - 0.5, 1]])
+    p = c @ np.asarray(H, np.float64).T
+    if np.any(p[:, 2] <= 0):
+        return None
+    q = p[:, :2] / p[:, 2:3]
+    k = np.arange(radius)
+    rows, cols = [], []
+    for axis, n, m in ((1, size[1], size[0]), (0, size[0], size[1])):
+        line, lo, hi = _crossings(q, n, axis)
+        before = np.ceil(lo)[:, None] - 1 - k    # pixel centres < lo
+        after = np.floor(hi)[:, None] + 1 + k    # pixel centres > hi
+        other = np.concatenate([before, after], 1).astype(np.int64).ravel()
+        along = np.repeat(line, 2 * radius)
+        keep = (other >= 0) & (other < m)
+        (rows if axis == 1 else cols).append(along[keep])
+        (cols if axis == 1 else rows).append(other[keep])
+    off = np.arange(-radius, radius + 1)
+    vert = (np.round(q)[:, None, None, :] + np.stack(np.meshgrid(off, off), -1)[None]).reshape(-1, 2).astype(np.int64)
+    vert = vert[(vert[:, 0] >= 0) & (vert[:, 0] < size[0]) & (vert[:, 1] >= 0) & (vert[:, 1] < size[1])]
+    vert = vert[_outside(H_inv, src_size, vert[:, 0].astype(np.float64), vert[:, 1].astype(np.float64))]
+    rows.append(vert[:, 1])
+    cols.append(vert[:, 0])
+    return np.concatenate(rows), np.concatenate(cols)
 
 
 def warp(img: np.ndarray, H: np.ndarray, H_inv: np.ndarray, size: tuple[int, int],
@@ -67,6 +128,19 @@ def warp(img: np.ndarray, H: np.ndarray, H_inv: np.ndarray, size: tuple[int, int
     behind = behind_mask(H_inv, *size)
     if behind is not None:
         out[behind] = fill
+    return out
+
+
+def clear_outside(out: np.ndarray, H: np.ndarray, H_inv: np.ndarray, src_size: tuple[int, int],
+                  band: tuple[np.ndarray, np.ndarray] | None, fill: Any) -> np.ndarray:
+    """Set the interpolation leak just outside the footprint to exactly ``fill`` (in place).
+
+    ``band`` is :func:`edge_band`'s result; None falls back to the full footprint mask.
+    """
+    if band is None:
+        out[~footprint_mask(H, H_inv, src_size, (out.shape[1], out.shape[0]))] = fill
+    else:
+        out[band] = fill
     return out
 
 
