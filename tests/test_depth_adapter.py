@@ -188,3 +188,15 @@ def test_mmcv_pipeline(nyu_frames):
     err, _ = backprojection_error(src, hand_K(*nyu.NYU_CAM_IN, 43, 45), out["depth_gt"],
                                   np.array(out["cam_intrinsic"]), out["camrot_transform"].R)
     assert np.percentile(err, 99) < 1e-4
+
+
+def test_docs_example_runs(camrot_data, tmp_path, monkeypatch):
+    """The README-ready example in docs/depth.md runs as written (data path substituted)."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "depth.md").read_text()
+    code = re.findall(r"```python\n(.*?)```", text, re.S)[1]
+    assert len(code.strip().splitlines()) <= 12
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code.replace("../shared/data", str(camrot_data)), "depth.md", "exec"), {})

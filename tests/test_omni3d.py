@@ -308,3 +308,15 @@ def test_virtual_depth_follows_the_canvas(frame):
     assert np.allclose(zv2, z2 * (512 / out["K"][1][1]) * (out["height"] / 512))
     assert np.allclose(record_virtual_depth(out, zv2, input_height=512, inverse=True), z2)
     assert out["height"] != rec["height"]
+
+
+def test_docs_example_runs(camrot_data, tmp_path, monkeypatch):
+    """The README-ready example in docs/omni3d.md runs as written (data path substituted)."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "omni3d.md").read_text()
+    code = re.findall(r"```python\n(.*?)```", text, re.S)[0]
+    assert len(code.strip().splitlines()) <= 12
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code.replace("../shared/data", str(camrot_data)), "omni3d.md", "exec"), {})

@@ -107,3 +107,15 @@ def test_per_index_is_worker_independent():
     a = _draw(0, seed=0, per_index=True)
     b = _draw(2, seed=5, per_index=True)
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
+def test_docs_example_runs(camrot_data, tmp_path, monkeypatch):
+    """The README-ready example in docs/torch_data.md runs as written (data path substituted)."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "torch_data.md").read_text()
+    code = re.findall(r"```python\n(.*?)```", text, re.S)[0]
+    assert len(code.strip().splitlines()) <= 12
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code.replace("../shared/data", str(camrot_data)), "torch_data.md", "exec"), {})
