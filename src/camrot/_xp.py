@@ -59,4 +59,7 @@ def homogeneous(uv: Any) -> Any:
 
 def matvec(M: Any, x: Any) -> Any:
     """Apply (..., 3, 3) matrices to (..., N, 3) row vectors: x @ M^T."""
-    return x @ mT(M)
+    if is_torch(x) or is_torch(M):
+        return x @ mT(M)
+    # a contiguous M^T keeps numpy on its BLAS path (a transposed view is ~20x slower on 100k points)
+    return x @ np.ascontiguousarray(mT(M))

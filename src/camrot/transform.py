@@ -123,13 +123,19 @@ class CameraTransform:
         """Axes to np.flip if this transform is an exact pixel flip on an unchanged canvas."""
         if self.dst_size != (self.src.width, self.src.height):
             return None
+        H = self.H / self.H[2, 2]
+        if abs(H[0, 1]) > 1e-12 or abs(H[1, 0]) > 1e-12 or abs(H[2, 0]) > 1e-12 or abs(H[2, 1]) > 1e-12:
+            return None
         W, Hh = self.src.width, self.src.height
-        for axes, M in (((), np.eye(3)), ((1,), [[-1, 0, W - 1], [0, 1, 0], [0, 0, 1]]),
-                        ((0,), [[1, 0, 0], [0, -1, Hh - 1], [0, 0, 1]]),
-                        ((0, 1), [[-1, 0, W - 1], [0, -1, Hh - 1], [0, 0, 1]])):
-            if np.allclose(self.H, M, atol=1e-9):
-                return axes
-        return None
+        axes = []
+        for ax, scale, off, n in ((1, H[0, 0], H[0, 2], W), (0, H[1, 1], H[1, 2], Hh)):
+            if abs(scale - 1) < 1e-12 and abs(off) < 1e-9:
+                continue
+            if abs(scale + 1) < 1e-12 and abs(off - (n - 1)) < 1e-9:
+                axes.append(ax)
+                continue
+            return None
+        return tuple(sorted(axes))
 
     def _warp(self, a: np.ndarray, interpolation: str, fill: Any) -> np.ndarray:
         if self._flip is not None:

@@ -21,6 +21,11 @@ from .._xp import mT, namespace
 def _elementary(axis: int, angle: Any) -> Any:
     """Right-handed rotation about ``axis`` (0=x, 1=y, 2=z) by ``angle`` radians, shape (..., 3, 3)."""
     xp = namespace(angle)
+    if xp is np and np.ndim(angle) == 0:  # scalar fast path (the common per-sample case)
+        c, s = math.cos(float(angle)), math.sin(float(angle))
+        m = [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]] if axis == 0 else \
+            [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]] if axis == 1 else [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+        return np.array(m)
     angle = xp.asarray(angle) if xp is np else angle
     c, s = xp.cos(angle), xp.sin(angle)
     o, z = xp.ones_like(c), xp.zeros_like(c)
