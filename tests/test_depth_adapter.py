@@ -176,18 +176,17 @@ def test_registration_is_optional():
 
 @pytest.mark.skipif(importlib.util.find_spec("mmcv") is None, reason="mmcv not installed in this env")
 def test_mmcv_pipeline(nyu_frames):
-    from mmcv.transforms import Compose, RandomFlip  # noqa: F401  (mmcv 2.x)
-    from mmcv.transforms.builder import TRANSFORMS
-
-    register()
-    pipe = Compose([TRANSFORMS.build(dict(type="CamRot3D", crops=[NYU_CROP], source_size=(640, 480), p=1.0,
-                                          seed=0))])
+    """A real mmcv 2.x pipeline (config dicts built through the registry, mmcv's own Compose)."""
+    mt = pytest.importorskip("mmcv.transforms")
+    assert register()                                    # registered somewhere importable
+    pipe = mt.Compose([dict(type="CamRot3D", crops=[NYU_CROP], source_size=(640, 480), p=1.0, seed=0),
+                       dict(type="RandomCropWithIntrinsics", crop_size=(416, 544), seed=0)])
     res = toolbox_results(nyu_frames[0])
     src = res["depth_gt"].copy()
     out = pipe(res)
     err, _ = backprojection_error(src, hand_K(*nyu.NYU_CAM_IN, 43, 45), out["depth_gt"],
                                   np.array(out["cam_intrinsic"]), out["camrot_transform"].R)
-    assert np.percentile(err, 99) < 1e-4
+    assert out["img"].shape[:2] == (416, 544) and np.percentile(err, 99) < 1e-4
 
 
 def test_docs_example_runs(camrot_data, tmp_path, monkeypatch):

@@ -68,3 +68,9 @@ def test_kitti_depth_loader_round_trip(camrot_data, tmp_path):
     assert np.median(X[:, 2]) > 5 and (X[:, 1] > -5).all()
     with pytest.raises(FileNotFoundError):
         kitti_depth.read_depth(tmp_path / "missing.png")
+    # the raw-data calib (calib_cam_to_cam.txt names P2 P_rect_02) gives the same camera
+    P2 = " ".join(f"{v:.12e}" for v in fr.calib["P2"].ravel())
+    raw = tmp_path / "calib_cam_to_cam.txt"
+    raw.write_text(f"calib_time: 09-Jan-2012 13:57:47\ncorner_dist: 9.950000e-02\nP_rect_02: {P2}\n")
+    g = kitti_depth.load_frame(root / "image_2" / "000001.png", p, raw)
+    assert np.allclose(g.K, f.K)

@@ -10,6 +10,8 @@ import json
 import cv2
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import camrot
 from camrot.adapters.omni3d import (Omni3DAugment, clip_to_canvas, cubercnn_flip_error, cubercnn_flip_pose,
@@ -68,6 +70,7 @@ def test_round_trip_is_byte_exact(frame, tmp_path):
     path, ds, *_ = frame
     out = tmp_path / "rt.json"
     write_omni3d(ds, out)
+    assert ds.exact_layout
     assert out.read_bytes() == path.read_bytes()
     assert json.loads(out.read_text()) == json.loads(path.read_text())
 
@@ -78,9 +81,23 @@ def test_round_trip_other_layouts(frame, tmp_path):
         p = tmp_path / "x.json"
         write_omni3d(ds, p, layout=lay)
         again = read_omni3d(p)
-        assert again.layout == lay
+        assert again.layout == lay and again.exact_layout
         assert dumps_omni3d(again) == p.read_text()
         assert again.data == ds.data
+
+
+def test_layout_detection_is_verified(frame, tmp_path):
+    """A compact file whose strings contain ", " would fool a heuristic; the verified detector is not fooled."""
+    _, ds, *_ = frame
+    d = ds.copy()
+    d.data["info"]["name"] = "a, b: c"
+    p = tmp_path / "c.json"
+    p.write_text(json.dumps(d.data, separators=(",", ":")))
+    again = read_omni3d(p)
+    assert again.exact_layout and dumps_omni3d(again) == p.read_text()
+    p.write_text(json.dumps(d.data).replace("0.0,", "0.00,"))        # not json's float style
+    odd = read_omni3d(p)
+    assert not odd.exact_layout and json.loads(dumps_omni3d(odd)) == json.loads(p.read_text())
 
 
 def test_types_and_unknowns_survive(frame, tmp_path):
@@ -133,10 +150,15 @@ def test_every_field_consistent(frame, name):
     cam = image_camera(rec)
     T = transforms(cam)[name]
     out = transform_record(rec, img, T)
-    new = out.record
+    assert out.image.shape == (out.record["height"], out.record["width"], 3)
+    check_fields(rec, out.record, T)
+
+
+def check_fields(rec, new, T):
+    """Every field of ``new`` recomputed independently from the new pose and K."""
     K = np.array(new["K"])
     W, H = new["width"], new["height"]
-    assert out.image.shape == (H, W, 3) and (W, H) == T.dst.size
+    assert (W, H) == T.dst.size
     assert np.allclose(K, T.dst.K)
     assert len(new["annotations"]) == len(rec["annotations"])          # nothing dropped
     for a, b in zip(rec["annotations"], new["annotations"]):
@@ -156,7 +178,9 @@ def test_every_field_consistent(frame, name):
         perm = [(i + 4) % 8 for i in range(8)] if T.is_mirror else list(range(8))
         assert np.abs(corners - moved[perm]).max() < 1e-9
         # 2D fields
-        assert all(corners[:, 2] > 0) and b["behind_camera"] is False
+        assert b["behind_camera"] == bool((corners[:, 2] <= 0).any())
+        if b["behind_camera"]:
+            continue
         uv = oracle_project(K, corners)
         proj = [*uv.min(0), *uv.max(0)]
         assert np.allclose(b["bbox2D_proj"], proj, atol=1e-6)
@@ -176,7 +200,8 @@ def test_every_field_consistent(frame, name):
         if not is_unknown(b["bbox2D_tight"]):
             t_old = np.array(a["bbox2D_tight"])
             quad = np.array([[t_old[0], t_old[1]], [t_old[2], t_old[1]], [t_old[2], t_old[3]], [t_old[0], t_old[3]]])
-            q, _ = T.apply_pixels(quad)
+            qh = np.c_[quad, np.ones(4)] @ T.H.T
+            q = qh[:, :2] / qh[:, 2:]
             lo = np.clip(q.min(0), 0, [W, H])
             hi = np.clip(q.max(0), 0, [W, H])
             assert np.allclose(b["bbox2D_tight"], [*lo, *hi], atol=1e-6)
@@ -188,6 +213,19 @@ def test_every_field_consistent(frame, name):
     assert np.allclose(g_new, T.R @ g_old, atol=1e-9)
     assert np.linalg.det(np.array(new["Rtilt"])) > 0.99
     json.dumps(new, allow_nan=False)                                   # still valid Omni3D JSON
+
+
+@settings(max_examples=40, deadline=None)
+@given(yaw=st.floats(-20, 20), pitch=st.floats(-12, 12), roll=st.floats(-15, 15), mirror=st.booleans(),
+       canvas=st.sampled_from(["expand", "same", "valid"]))
+def test_every_field_consistent_property(frame, yaw, pitch, roll, mirror, canvas):
+    _, _, rec, _, _ = frame
+    T = camrot.rotation(image_camera(rec), yaw=yaw, pitch=pitch, roll=roll, canvas=canvas, on_overflow="clamp")
+    if mirror:
+        T = T.then(camrot.mirror(T.dst))
+    out = transform_record(rec, None, T)
+    assert out.image is None
+    check_fields(rec, out.record, T)
 
 
 def _sample(img, uv):

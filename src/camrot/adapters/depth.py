@@ -232,14 +232,16 @@ def _crop(results: dict, cam: Camera, x0: int, y0: int, w: int, h: int) -> dict:
 
 # -- optional registration ------------------------------------------------------------------
 
-_REGISTRIES = (("mmseg.registry", "TRANSFORMS"), ("mmcv.transforms.builder", "TRANSFORMS"),
-               ("mmseg.datasets.builder", "PIPELINES"), ("depth.datasets.builder", "PIPELINES"))
+_REGISTRIES = (("mmengine.registry", "TRANSFORMS"), ("mmcv.transforms", "TRANSFORMS"),
+               ("mmseg.registry", "TRANSFORMS"), ("mmseg.datasets.builder", "PIPELINES"),
+               ("depth.datasets.builder", "PIPELINES"))
 EXPORTED = ("CamRot3D", "CropWithIntrinsics", "RandomCropWithIntrinsics", "Rot2D")
 
 
 def register(registry: Any = None) -> list[str]:
     """Register the transforms in ``registry`` (anything with ``register_module``), or in every
-    importable one of mmseg 1.x / mmcv 2.x / mmseg 0.x / the toolbox's ``depth`` package.
+    importable one of mmengine / mmcv 2.x / mmseg 1.x / mmseg 0.x / the toolbox's ``depth`` package
+    (mmengine's root TRANSFORMS is searched by every child registry, e.g. mmdet3d's).
 
     Returns the registries used ("module.NAME"). Never raises for a missing framework.
     """
@@ -257,7 +259,9 @@ def register(registry: Any = None) -> list[str]:
                 if importlib.util.find_spec(top) is None:
                     continue
                 mod = importlib.import_module(mod_name)
-                targets.append((f"{mod_name}.{attr}", getattr(mod, attr)))
+                reg = getattr(mod, attr)
+                if all(reg is not r for _, r in targets):
+                    targets.append((f"{mod_name}.{attr}", reg))
             except Exception as e:  # a broken or unrelated install must not break camrot
                 log.debug("camrot: not registering in %s: %s", mod_name, e)
     used = []

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from ..geometry.camera import Camera
-from .kitti import atomic_write, camera2, lidar_to_rect, read_calib, read_image
+from .kitti import atomic_write, camera2, lidar_to_rect, read_image
 
 PathLike = str | os.PathLike
 KITTI_DEPTH_SCALE = 256.0
@@ -72,11 +72,35 @@ class KittiDepthFrame:
         return self.camera.K
 
 
-def load_frame(image_path: PathLike, depth_path: PathLike, calib_path: PathLike) -> KittiDepthFrame:
-    """Image + KITTI depth PNG + object-style calib (P2 decomposed for K)."""
+def read_projections(path: PathLike) -> dict[str, np.ndarray]:
+    """Every 3x4 matrix of a KITTI calib file: object-style (``P2``) or raw ``calib_cam_to_cam.txt``
+    (``P_rect_02``); other entries are skipped."""
+    out: dict[str, np.ndarray] = {}
+    for line in Path(path).read_text().splitlines():
+        if ":" not in line:
+            continue
+        key, vals = line.split(":", 1)
+        try:
+            v = np.array([float(x) for x in vals.split()], dtype=np.float64)
+        except ValueError:          # e.g. calib_time: 09-Jan-2012 ...
+            continue
+        if v.size == 12:
+            out[key.strip()] = v.reshape(3, 4)
+    return out
+
+
+def load_frame(image_path: PathLike, depth_path: PathLike, calib_path: PathLike,
+               key: str | None = None) -> KittiDepthFrame:
+    """Image + KITTI depth PNG + calib; K from ``P2`` (object calib) or ``P_rect_02`` (raw
+    calib_cam_to_cam.txt), decomposed by :func:`camrot.io.kitti.camera2`."""
     img = read_image(image_path)
     depth = read_depth(depth_path)
     if depth.shape != img.shape[:2]:
         raise ValueError(f"{depth_path}: depth {depth.shape} and image {img.shape[:2]} differ in size")
-    cam = camera2(read_calib(calib_path), img.shape[1], img.shape[0])[0]
+    calib = read_projections(calib_path)
+    if key is None:
+        key = next((k for k in ("P2", "P_rect_02") if k in calib), None)
+        if key is None:
+            raise ValueError(f"{calib_path}: no P2 or P_rect_02 (pass key=)")
+    cam = camera2(calib, img.shape[1], img.shape[0], key=key)[0]
     return KittiDepthFrame(img, depth, cam, Path(image_path).stem)

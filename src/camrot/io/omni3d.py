@@ -73,6 +73,25 @@ class JsonLayout:
         non_ascii = any(ord(ch) > 127 for ch in text)
         return cls(indent, (item_sep, key_sep), text.endswith("\n"), ensure_ascii=not non_ascii)
 
+    @classmethod
+    def detect_exact(cls, text: str, data: Any) -> tuple["JsonLayout", bool]:
+        """The layout that reproduces ``text`` from ``data`` exactly, if one of json's usual ones does.
+
+        Returns (layout, exact). Tries the heuristic guess first, then the common variants.
+        """
+        guess = cls.detect(text)
+        if guess.dumps(data) == text:
+            return guess, True
+        for indent in (None, 1, 2, 4, "\t"):
+            seps = [(",", ": ")] if indent is not None else [(", ", ": "), (",", ":")]
+            for sep in seps:
+                for nl in (False, True):
+                    for asc in (True, False):
+                        lay = cls(indent, sep, nl, asc)
+                        if lay.dumps(data) == text:
+                            return lay, True
+        return guess, False
+
     def dumps(self, obj: Any) -> str:
         s = json.dumps(obj, indent=self.indent, separators=self.separators, ensure_ascii=self.ensure_ascii)
         return s + "\n" if self.trailing_newline else s
@@ -88,6 +107,8 @@ class Omni3DDataset:
     data: dict
     layout: JsonLayout = field(default_factory=JsonLayout)
     path: Path | None = None
+    #: True if ``write_omni3d`` with ``layout`` reproduces the file read byte for byte.
+    exact_layout: bool = False
 
     @property
     def info(self) -> dict:
@@ -134,17 +155,26 @@ class Omni3DDataset:
         return base / image["file_path"]
 
     def copy(self) -> "Omni3DDataset":
-        return Omni3DDataset(copy.deepcopy(self.data), copy.deepcopy(self.layout), self.path)
+        return Omni3DDataset(copy.deepcopy(self.data), copy.deepcopy(self.layout), self.path, self.exact_layout)
 
 
-def read_omni3d(path: PathLike) -> Omni3DDataset:
-    """Read an Omni3D JSON file, keeping every field, its order, JSON type and the file layout."""
+def read_omni3d(path: PathLike, verify_layout: bool = True) -> Omni3DDataset:
+    """Read an Omni3D JSON file, keeping every field, its order, JSON type and the file layout.
+
+    ``verify_layout`` re-serialises to confirm (and if needed find) the layout that reproduces the
+    file byte for byte (``ds.exact_layout``); pass False to skip that for very large files. A file
+    not written by Python's json (e.g. other float formatting) still round-trips semantically.
+    """
     path = Path(path)
     text = path.read_text(encoding="utf-8")
     data = json.loads(text)
     if not isinstance(data, dict) or "images" not in data or "annotations" not in data:
         raise ValueError(f"{path}: not an Omni3D file (expected a dict with 'images' and 'annotations')")
-    return Omni3DDataset(data, JsonLayout.detect(text), path)
+    if verify_layout:
+        layout, exact = JsonLayout.detect_exact(text, data)
+    else:
+        layout, exact = JsonLayout.detect(text), False
+    return Omni3DDataset(data, layout, path, exact)
 
 
 def dumps_omni3d(dataset: Omni3DDataset | dict, layout: JsonLayout | None = None) -> str:
