@@ -14,6 +14,7 @@ Example:
     True
 """
 import logging
+from pathlib import Path
 
 from . import geometry, policy
 from .geometry.camera import Camera
@@ -26,7 +27,15 @@ logging.getLogger(__name__).addHandler(logging.NullHandler())  # quiet library l
 
 __version__ = "0.1.0"
 
+
+def sample_data(name: str = "") -> Path:
+    """Path of the small real sample bundled with camrot ('kitti', 'nyu', 'omni3d_sunrgbd'); see its LICENSES.md."""
+    p = Path(__file__).resolve().parent / "data" / name
+    if not p.exists():
+        raise FileNotFoundError(f"no bundled sample {name!r}; have {sorted(x.name for x in p.parent.iterdir())}")
+    return p
+
 __all__ = [
     "Camera", "CameraTransform", "RandomCameraRotation", "TARGETS", "apply_to_sample", "geometry",
-    "identity", "linear", "mirror", "policy", "preset", "presets", "register_target", "rotation",
+    "identity", "linear", "mirror", "policy", "preset", "presets", "register_target", "rotation", "sample_data",
 ]
