@@ -74,7 +74,7 @@ def write_atomic(path: Path, data: bytes | str) -> None:
 
 def encode_image(rgb: np.ndarray, ext: str) -> bytes:
     bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
-    params = [cv2.IMWRITE_JPEG_QUALITY, 95] if ext.lower() in (".jpg", ".jpeg") else [cv2.IMWRITE_PNG_COMPRESSION, 3]
+    params = [cv2.IMWRITE_JPEG_QUALITY, 95] if ext.lower() in (".jpg", ".jpeg") else [cv2.IMWRITE_PNG_COMPRESSION, 1]
     ok, buf = cv2.imencode(ext, bgr, params)
     if not ok:
         raise RuntimeError(f"cannot encode {ext}")
