@@ -141,6 +141,19 @@ def test_sunrgbd_raw_backprojection(sun_frame, camrot_data, filled):
     assert frac > 0.99 and np.percentile(err, 99) < 1e-4
 
 
+def test_mmseg1_style_keys(sun_frame):
+    """mmseg 1.x: gt_depth_map listed in seg_fields, img_shape (h, w), a label map beside it."""
+    f = sun_frame
+    seg = (f.depth > 2).astype(np.uint8)
+    res = dict(img=f.image.copy(), gt_depth_map=f.depth.copy(), gt_seg_map=seg, seg_fields=["gt_depth_map", "gt_seg_map"],
+               img_shape=f.image.shape[:2])
+    out = CamRot3D(intrinsics=f.K, p=1.0, yaw=(5, 5), pitch=(3, 3), roll=(4, 4))(res)
+    T = out["camrot_transform"]
+    assert np.array_equal(out["gt_depth_map"], T.warp_depth(f.depth))        # values updated, fill 0
+    assert np.array_equal(out["gt_seg_map"], T.warp_segmentation(seg, fill=255))
+    assert out["img_shape"] == out["img"].shape[:2]
+
+
 def test_default_preset_is_the_papers(nyu_frames):
     step = CamRot3D(crops=[NYU_CROP], source_size=(640, 480), seed=0)
     pol = step.policy

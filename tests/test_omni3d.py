@@ -285,6 +285,21 @@ def test_objects_leaving_the_canvas_are_flagged_not_dropped(frame):
     assert all(b["in_canvas"] and b["segmentation_pts"] == 100 for b in out2["annotations"])
 
 
+def test_unreliable_and_2d_only_objects(frame):
+    _, _, rec, img, _ = frame
+    a0, a1 = rec["annotations"][0], rec["annotations"][1]
+    unreliable = dict(a0, valid3D=False)
+    only2d = dict(a1, R_cam=[[-1] * 3] * 3, center_cam=[-1, -1, -1], dimensions=[-1, -1, -1],
+                  bbox3D_cam=[[-1] * 3] * 8, bbox2D_proj=[-1] * 4, bbox2D_trunc=[-1] * 4)
+    T = camrot.mirror(image_camera(rec))
+    out = transform_record(dict(rec, annotations=[unreliable, only2d]), img, T).record["annotations"]
+    ref = transform_record(dict(rec, annotations=[a0]), img, T).record["annotations"][0]
+    assert out[0]["valid3D"] is False and out[0]["R_cam"] == ref["R_cam"] and out[0]["bbox2D_proj"] == ref["bbox2D_proj"]
+    t = a1["bbox2D_tight"]
+    assert np.allclose(out[1]["bbox2D_tight"], [729 - t[2], t[1], 729 - t[0], t[3]])   # exact under a flip
+    assert out[1]["bbox2D_proj"] == [-1] * 4 and out[1]["R_cam"] == only2d["R_cam"] and out[1]["in_canvas"]
+
+
 def test_cubercnn_bbox_field_follows_its_source(frame):
     _, _, rec, img, _ = frame
     r = dict(rec)

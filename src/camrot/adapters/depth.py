@@ -38,6 +38,9 @@ log = logging.getLogger(__name__)
 
 #: The toolbox's NYUCrop as (x0, y0, width, height): img[45:472, 43:608].
 NYU_CROP = (43, 45, 565, 427)
+#: Depth maps updated even when not listed in ``depth_fields``: the toolbox's ``depth_gt`` and
+#: mmseg 1.x's ``gt_depth_map`` (which mmseg lists in ``seg_fields``; it is a depth, not labels).
+DEPTH_KEYS = ("depth_gt", "gt_depth_map")
 #: Key under which the correct current camera K (3x3 float64) is kept in ``results``.
 K_KEY = "camrot_K"
 
@@ -113,7 +116,9 @@ def current_camera(results: dict, intrinsics: Any = None, crops: Sequence[Sequen
 def _set_camera(results: dict, K: np.ndarray, shape: tuple[int, ...]) -> None:
     results[K_KEY] = np.array(K, dtype=np.float64)
     results["cam_intrinsic"] = np.asarray(K, dtype=np.float64).tolist()
-    results["img_shape"] = tuple(shape)
+    # the toolbox stores img.shape (h, w, c); mmseg / mmcv 2.x store (h, w): keep the caller's style
+    old = results.get("img_shape")
+    results["img_shape"] = tuple(shape[:2]) if old is not None and len(old) == 2 else tuple(shape)
     if "depth_shape" in results:
         results["depth_shape"] = tuple(shape[:2])
 
@@ -165,14 +170,17 @@ def apply_transform(results: dict, T: Any, img_fill: float = 0, depth_fill: floa
         raise ValueError(f"results['img'] is {img.shape[1]}x{img.shape[0]} but the transform's source is "
                          f"{T.src.width}x{T.src.height}")
     results["img"] = T.warp_image(img, fill=img_fill)
-    for key in results.get("depth_fields", []):
+    depth_keys = list(dict.fromkeys(list(results.get("depth_fields", [])) +
+                                    [k for k in DEPTH_KEYS if isinstance(results.get(k), np.ndarray)]))
+    for key in depth_keys:
         d = results[key]
         if d.ndim == 3 and d.shape[2] == 1:
             results[key] = T.warp_depth(d[..., 0], fill=depth_fill)[..., None]
         else:
             results[key] = T.warp_depth(d, fill=depth_fill)
     for key in results.get("seg_fields", []):
-        results[key] = T.warp_segmentation(results[key], fill=255)
+        if key not in depth_keys:
+            results[key] = T.warp_segmentation(results[key], fill=255)
     _set_camera(results, T.dst.K, results["img"].shape)
     results["camrot_valid_mask"] = T.valid_mask()
     results["camrot_transform"] = T
@@ -222,7 +230,9 @@ def _crop(results: dict, cam: Camera, x0: int, y0: int, w: int, h: int) -> dict:
         raise ValueError(f"crop ({x0}, {y0}, {w}, {h}) does not fit the {W}x{H} image")
     new = cam.cropped(x0, y0, w, h)
     results["img"] = results["img"][y0:y0 + h, x0:x0 + w, ...]
-    for key in list(results.get("depth_fields", [])) + list(results.get("seg_fields", [])):
+    keys = list(results.get("depth_fields", [])) + list(results.get("seg_fields", [])) + \
+        [k for k in DEPTH_KEYS if isinstance(results.get(k), np.ndarray)]
+    for key in dict.fromkeys(keys):
         results[key] = results[key][y0:y0 + h, x0:x0 + w, ...]
     if "camrot_valid_mask" in results:
         results["camrot_valid_mask"] = results["camrot_valid_mask"][y0:y0 + h, x0:x0 + w]

@@ -140,8 +140,8 @@ def transform_annotation(anno: dict, T: CameraTransform, *, near: float = 0.05,
     W, H = T.dst.width, T.dst.height
     if whole_image_kept is None:
         whole_image_kept = _whole_image_kept(T)
-    has3d = bool(a.get("valid3D", True)) and all(
-        k in a and not is_unknown(a[k]) for k in ("R_cam", "center_cam", "dimensions"))
+    # valid3D only flags reliability (it passes through); any known box moves with the camera
+    has3d = all(k in a and not is_unknown(a[k]) for k in ("R_cam", "center_cam", "dimensions"))
     in_canvas: bool | None = None
     if has3d:
         R0 = np.asarray(a["R_cam"], dtype=np.float64)[None]
