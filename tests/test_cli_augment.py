@@ -52,12 +52,15 @@ def test_kitti_local_pool_equals_in_process(camrot_data: Path, tmp_path: Path) -
 
 
 def test_ray_equals_local(camrot_data: Path, tmp_path: Path) -> None:
-    ray = pytest.importorskip("ray", reason="the ray extra is part of CI's test environment")
+    if os.environ.get("CI"):  # CI installs camrot[ray]: the Ray engine must be tested there, never skipped
+        import ray
+    else:
+        ray = pytest.importorskip("ray", reason="pip install 'camrot[ray]' to test the Ray engine")
     a, b = tmp_path / "local", tmp_path / "ray"
     opts = ("--copies", "2", "--workers", "1")
-    assert _augment(camrot_data / "kitti", a, *KITTI_OPTS[:1], "2", *KITTI_OPTS[2:], "--workers", "1") == 0
-    assert _augment(camrot_data / "kitti", b, *KITTI_OPTS[:1], "2", *KITTI_OPTS[2:], "--engine", "ray",
-                    "--ray-cpus", "2", "--chunk", "1") == 0
+    kopts = ("--copies", "2", *KITTI_OPTS[2:])
+    assert _augment(camrot_data / "kitti", a, *kopts, "--workers", "1") == 0
+    assert _augment(camrot_data / "kitti", b, *kopts, "--engine", "ray", "--ray-cpus", "2", "--chunk", "1") == 0
     assert not ray.is_initialized()  # the command shut down the Ray it started
     assert _tree(a) == _tree(b)
     o1, o2 = tmp_path / "o_local", tmp_path / "o_ray"

@@ -419,7 +419,8 @@ def augment(cfg: Config, engine: str = "local", workers: int | None = None, limi
     cfg_path = state / "config.json"
     if cfg_path.exists():
         old = json.loads(cfg_path.read_text())
-        if old != json.loads(cfg.to_json()):
+        old.pop("out", None)
+        if old != {k: v for k, v in json.loads(cfg.to_json()).items() if k != "out"}:
             raise ValueError(f"{out} holds a run with other options ({cfg_path}); use a new --out or delete it")
         resumed = True
     else:

@@ -317,8 +317,11 @@ def run(args: argparse.Namespace) -> int:
         meta["files"]["depth_grid.png"] = {"scene": depth_scene.name, "panels": m}
     if args.frames > 0:
         frames, m = sweep(sweep_scene, args)
-        written.append(viz.write_gif(out / "sweep.gif", frames, args.fps))
-        meta["files"]["sweep.gif"] = {"scene": sweep_scene.name, "panels": m}
+        try:
+            written.append(viz.write_gif(out / "sweep.gif", frames, args.fps))
+            meta["files"]["sweep.gif"] = {"scene": sweep_scene.name, "panels": m}
+        except ImportError:
+            log.warning("GIF skipped: it needs Pillow (pip install 'camrot[viz]')")
         if not args.no_mp4:
             try:
                 mp4 = viz.write_mp4(out / "sweep.mp4", frames, args.fps)
