@@ -276,7 +276,7 @@ def naive_vs_3drot(scene: Scene, args: argparse.Namespace, cell_w: int = 760) ->
     viz.put_text(left, f"naive 2D warp: label error mean {e_naive.mean():.1f} px, max {e_naive.max():.1f} px",
                  (8, 8), 0.6, (255, 80, 80))
     viz.put_text(right, f"3DRot: label error max {e_ours.max():.1e} px", (8, 8), 0.6, (80, 255, 80))
-    img, _ = viz.grid([[left, right]], [[f"naive: rotate about the image centre + shift, K kept",
+    img, _ = viz.grid([[left, right]], [["naive: rotate about the image centre + shift, K kept",
                                          f"3DRot: H = K' R K^-1, canvas {T.dst.width}x{T.dst.height}"]],
                       header=f"{scene.name}, yaw {yaw:+g} pitch {pitch:+g} roll {roll:+g} deg")
     return img, dict(yaw=yaw, pitch=pitch, roll=roll, naive_px_mean=float(e_naive.mean()),
