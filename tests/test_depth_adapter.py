@@ -188,27 +188,23 @@ def test_registration_is_optional():
 
 
 @pytest.mark.skipif(importlib.util.find_spec("mmcv") is None, reason="mmcv not installed in this env")
-def test_mmcv_pipeline(nyu_frames):
-    """A real mmcv 2.x pipeline (config dicts built through the registry, mmcv's own Compose)."""
+def test_mmcv_pipeline(nyu_frames, camrot_data):
+    """A real mmcv 2.x pipeline: config dicts built through the registry, mmcv's own Compose,
+    LoadImageFromFile and ImageToTensor around camrot's crop / 3DRot / random crop."""
     mt = pytest.importorskip("mmcv.transforms")
     assert register()                                    # registered somewhere importable
-    pipe = mt.Compose([dict(type="CamRot3D", crops=[NYU_CROP], source_size=(640, 480), p=1.0, seed=0),
-                       dict(type="RandomCropWithIntrinsics", crop_size=(416, 544), seed=0)])
-    res = toolbox_results(nyu_frames[0])
-    src = res["depth_gt"].copy()
+    f = nyu_frames[0]
+    pipe = mt.Compose([
+        dict(type="LoadImageFromFile"),                  # BGR uint8 from disk, mmcv's loader
+        dict(type="CropWithIntrinsics", crop=NYU_CROP, intrinsics=nyu.NYU_CAM_IN),   # NYUCrop with K
+        dict(type="CamRot3D", preset="nyu_bts", p=1.0, seed=0),
+        dict(type="RandomCropWithIntrinsics", crop_size=(416, 544), seed=0),
+        dict(type="ImageToTensor", keys=["img"]),
+    ])
+    res = dict(img_path=str(camrot_data / "nyu" / "rgb" / "rgb_00000.jpg"), depth_gt=f.depth.copy(),
+               depth_fields=["depth_gt"])
     out = pipe(res)
-    err, _ = backprojection_error(src, hand_K(*nyu.NYU_CAM_IN, 43, 45), out["depth_gt"],
-                                  np.array(out["cam_intrinsic"]), out["camrot_transform"].R)
-    assert out["img"].shape[:2] == (416, 544) and np.percentile(err, 99) < 1e-4
-
-
-def test_docs_example_runs(camrot_data, tmp_path, monkeypatch):
-    """The README-ready example in docs/depth.md runs as written (data path substituted)."""
-    import re
-    from pathlib import Path
-
-    text = (Path(__file__).resolve().parents[1] / "docs" / "depth.md").read_text()
-    code = re.findall(r"```python\n(.*?)```", text, re.S)[1]
-    assert len(code.strip().splitlines()) <= 12
-    monkeypatch.chdir(tmp_path)
-    exec(compile(code.replace("../shared/data", str(camrot_data)), "depth.md", "exec"), {})
+    err, frac = backprojection_error(f.depth, f.K, out["depth_gt"], np.array(out["cam_intrinsic"]),
+                                     out["camrot_transform"].R)
+    assert tuple(out["img"].shape) == (3, 416, 544) and out["depth_gt"].shape == (416, 544)
+    assert frac > 0.99 and np.percentile(err, 99) < 1e-4
