@@ -44,15 +44,19 @@ def halfspaces(corners):
     return eq
 
 
-def scipy_iou(ca, cb):
+def scipy_iou(ca, cb, thin=1e-9):
+    """IoU by scipy; NaN (inconclusive) when the intersection is thinner than ``thin`` but not empty,
+    where qhull cannot find a clearly interior point."""
     H = np.vstack([halfspaces(ca), halfspaces(cb)])
     # Chebyshev centre: max r s.t. n.x + r ||n|| <= -offset
     norm = np.linalg.norm(H[:, :3], axis=1)
     res = linprog(c=[0, 0, 0, -1], A_ub=np.c_[H[:, :3], norm], b_ub=-H[:, 3],
                   bounds=[(None, None)] * 3 + [(0, None)])
     va, vb = ConvexHull(ca).volume, ConvexHull(cb).volume
-    if not res.success or res.x[3] < 1e-9:
+    if not res.success or res.x[3] <= 0:
         return 0.0
+    if res.x[3] < thin:
+        return float("nan")
     hs = HalfspaceIntersection(H, res.x[:3])
     inter = ConvexHull(hs.intersections).volume
     return inter / (va + vb - inter)
@@ -267,3 +271,43 @@ def test_invariances(pair, tx, ty, tz, a1, a2, a3, scale):
 def test_property_matches_scipy(pair):
     A, B = pair
     assert abs(iou3d(A, B)[0, 0] - scipy_iou(A[0], B[0])) < 1e-7
+
+
+# ---- near-degenerate configurations ------------------------------------------------------
+
+GRID_ROTS = [rot_y(np.radians(a)) for a in (0, 45, 90, 180)] + [
+    Rotation.from_euler("xyz", [90, 0, 45], degrees=True).as_matrix(),
+    Rotation.from_euler("xyz", [45, 45, 0], degrees=True).as_matrix()]
+
+
+def grid_boxes(rng, n, eps):
+    """Boxes with shared orientations, centres and sizes on a 0.25 m grid (many coincident faces,
+    edges and vertices), optionally turned by random rotations of about ``eps`` rad."""
+    R = np.stack([GRID_ROTS[i] for i in rng.integers(0, len(GRID_ROTS), n)])
+    if eps:
+        R = R @ Rotation.from_rotvec(rng.normal(0, eps, (n, 3))).as_matrix()
+    return boxes(R, rng.integers(-4, 5, (n, 3)) * 0.25, rng.integers(1, 5, (n, 3)) * 0.5)
+
+
+def test_grid_coincidences_match_bruteforce():
+    rng = np.random.default_rng(10)
+    A, B = grid_boxes(rng, 40, 0.0), grid_boxes(rng, 40, 0.0)
+    got = iou3d(A, B)
+    assert (got > 0).mean() > 0.3
+    np.testing.assert_allclose(got, iou3d_bruteforce(A, B), atol=1e-9)
+
+
+@pytest.mark.parametrize("eps", [1e-15, 1e-13, 1e-11, 1e-9])
+def test_nearly_coincident_faces_match_scipy(eps):
+    # Regression: a face nearly parallel to a clipping plane (offset ~1e-12) once produced an
+    # extrapolated intersection point and a wrong volume.
+    worst = 0.0
+    for seed in (113, 131, 154):                         # seeds where the old code was wrong
+        rng = np.random.default_rng(seed)
+        A, B = grid_boxes(rng, 20, eps), grid_boxes(rng, 20, eps)
+        got = iou3d(A, B)
+        want = np.array([[scipy_iou(a, b, thin=1e-6) for b in B] for a in A])
+        known = np.isfinite(want)
+        assert known.mean() > 0.9
+        worst = max(worst, np.abs(got - want)[known].max())
+    assert worst < 1e-6

@@ -29,7 +29,7 @@ __all__ = ["iou3d", "intersection_volume", "box_volume", "fit_boxes", "iou3d_bru
 CORNER_RTOL = 1e-3
 #: A box whose smallest thickness is below this fraction of its largest edge is degenerate.
 THICKNESS_RTOL = 1e-9
-#: Classification tolerance in A's unit-cube frame (a vertex this close to a plane is "on" it).
+#: Classification band in A's unit-cube frame (a vertex this close to a plane counts as on it).
 _TOL = 1e-12
 
 _POS = [np.flatnonzero(CORNER_SIGNS[:, j] > 0) for j in range(3)]
@@ -48,6 +48,8 @@ for _j in range(3):
             loop = loop[::-1]
         _FACE_LOOPS.append(np.array(loop))
 _FACE_LOOPS_ARR = np.stack(_FACE_LOOPS)                 # (6 faces, 4 vertices, 3 signs)
+#: The cube's clipping planes (axis, sign): sign * u[axis] <= 1/2.
+_PLANES = [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0)]
 _FACE_NORMAL_SIGNS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
 
 
@@ -98,22 +100,22 @@ def box_volume(corners: Any) -> np.ndarray:
     return np.abs(np.linalg.det(E))
 
 
-def _clip_volume(cb: np.ndarray, EB: np.ndarray) -> np.ndarray:
-    """Volume of (unit cube [-1/2,1/2]^3) ∩ B for parallelepipeds B = (cb (P,3), EB (P,3,3))."""
+def _clip_volume(cb: np.ndarray, EB: np.ndarray, band: float = _TOL) -> tuple[np.ndarray, np.ndarray]:
+    """Volume of (unit cube [-1/2,1/2]^3) ∩ B for parallelepipeds B = (cb (P,3), EB (P,3,3)).
+
+    A vertex within ``band`` of a plane counts as inside and, if it ends a crossing edge, as lying on
+    the plane, so every new vertex is a convex combination of its edge's ends (no extrapolation for
+    edges nearly parallel to the plane). Returns (volume (P,), ok (P,)): ``ok`` is False where some
+    face crossed a plane more than once (rounding in a near-degenerate configuration); those pairs
+    are recomputed by the caller with another band.
+    """
     P = len(cb)
-    out = np.zeros(P)
     if P == 0:
-        return out
+        return np.zeros(0), np.ones(0, dtype=bool)
     # which cube planes B crosses: plane (axis i, sign s) cuts B iff max over B of s*u_i > 1/2
     half_ext = 0.5 * np.abs(EB).sum(axis=2)              # (P, 3) half extent of B along cube axes
-    need = np.concatenate([(cb + half_ext) > 0.5 + _TOL, (half_ext - cb) > 0.5 + _TOL], axis=1)  # (P, 6)
-    nplanes = need.sum(axis=1)
-    # pairs with more planes first, so that the pairs still active at step k are a leading slice
-    perm = np.argsort(-nplanes, kind="stable")
-    cb, EB, need, nplanes = cb[perm], EB[perm], need[perm], nplanes[perm]
-    order = np.argsort(~need, axis=1, kind="stable")     # needed planes first, per pair
-    ax_list = np.tile(np.arange(3), 2)[order]            # (P, 6) plane axis
-    sg_list = np.repeat([1.0, -1.0], 3)[order]           # (P, 6) plane sign: s * u_i <= 1/2
+    need = np.stack([(cb[:, i] * sg + half_ext[:, i]) > 0.5 + band for i, sg in _PLANES], axis=1)  # (P, 6)
+    ok = np.ones(P, dtype=bool)
 
     # B as faces of unordered directed edges, coordinate-major: Ea/Eb (3, P, 12 faces, 12 slots)
     verts = cb[:, None, None, :] + 0.5 * np.einsum("pij,fkj->pfki", EB, _FACE_LOOPS_ARR)  # (P,6,4,3)
@@ -128,48 +130,45 @@ def _clip_volume(cb: np.ndarray, EB: np.ndarray) -> np.ndarray:
     Q = np.zeros((3, P, 12))                             # a point on each face's plane
     Q[:, :, :6] = np.moveaxis(cb[:, None, :] + 0.5 * np.einsum("pij,fj->pfi", EB, _FACE_NORMAL_SIGNS), -1, 0)
 
-    for k in range(6):
-        cnt = int((nplanes > k).sum())
-        if cnt == 0:
-            break
-        n = 6 + k
-        a = Ea[:, :cnt, :n, :n]                          # views
-        b = Eb[:, :cnt, :n, :n]
-        ax = ax_list[:cnt, k][None, :, None, None]
-        sg = sg_list[:cnt, k][:, None, None]
-        da = np.take_along_axis(a, ax, axis=0)[0]
-        da *= sg
+    n = 6
+    for k, (i, sg) in enumerate(_PLANES):                # the same plane for every pair: no gathers
+        if not need[:, k].any():
+            continue
+        a = Ea[:, :, :n, :n]                             # views
+        b = Eb[:, :, :n, :n]
+        da = a[i] * sg
         da -= 0.5                                        # signed distance, > 0 outside
-        db = np.take_along_axis(b, ax, axis=0)[0]
-        db *= sg
+        db = b[i] * sg
         db -= 0.5
-        ina = da <= _TOL
-        inb = db <= _TOL
-        cross = ina != inb
-        den = db - da
-        den[~cross] = np.inf
-        r = 1.0 / den                                    # 0 where the edge does not cross
-        ina_f = ina.astype(np.float64)
-        inb_f = inb.astype(np.float64)
-        xe = np.empty((3, cnt, n))
-        ye = np.empty((3, cnt, n))
+        ina = da <= band
+        inb = db <= band
+        np.minimum(da, 0.0, out=da, where=ina)           # "in" ends of crossing edges count as on the plane
+        np.minimum(db, 0.0, out=db, where=inb)
         out_a = ~ina
         out_b = ~inb
+        exit_f = (ina & out_b).astype(np.float64)
+        entry_f = (out_a & inb).astype(np.float64)
+        n_exit = exit_f.sum(axis=2)
+        ok &= ((n_exit <= 1) & (n_exit == entry_f.sum(axis=2))).all(axis=1)
+        den = db - da
+        den[ina == inb] = np.inf
+        r = np.reciprocal(den, out=den)                  # 0 where the edge does not cross
+        xe = np.empty((3, P, n))
+        ye = np.empty((3, P, n))
         for c in range(3):
             X = db * a[c]
             X -= da * b[c]
             X *= r                                       # symmetric in (a, b): shared vertices agree
-            xe[c] = np.einsum("pfs,pfs->pf", X, ina_f)   # exit point (a in, b out)
-            ye[c] = np.einsum("pfs,pfs->pf", X, inb_f)   # entry point (a out, b in)
+            xe[c] = np.einsum("pfs,pfs->pf", X, exit_f)  # exit point (a in, b out)
+            ye[c] = np.einsum("pfs,pfs->pf", X, entry_f)  # entry point (a out, b in)
             np.copyto(a[c], X, where=out_a)              # X, or 0 when both ends are out
             np.copyto(b[c], X, where=out_b)
-        Ea[:, :cnt, :n, n] = xe                          # closing segment exit -> entry
-        Eb[:, :cnt, :n, n] = ye
-        Ea[:, :cnt, n, :n] = ye                          # the cap: reversed closing segments
-        Eb[:, :cnt, n, :n] = xe
-        qc = np.zeros((3, cnt))
-        qc[ax_list[:cnt, k], np.arange(cnt)] = 0.5 * sg_list[:cnt, k]
-        Q[:, :cnt, n] = qc
+        Ea[:, :, :n, n] = xe                             # closing segment exit -> entry
+        Eb[:, :, :n, n] = ye
+        Ea[:, :, n, :n] = ye                             # the cap: reversed closing segments
+        Eb[:, :, n, :n] = xe
+        Q[i, :, n] = 0.5 * sg
+        n += 1
 
     def dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
         return np.einsum("pfs,pfs->pf", u, v)
@@ -177,8 +176,7 @@ def _clip_volume(cb: np.ndarray, EB: np.ndarray) -> np.ndarray:
     Sy = dot(Ea[2], Eb[0]) - dot(Ea[0], Eb[2])
     Sz = dot(Ea[0], Eb[1]) - dot(Ea[1], Eb[0])
     vol = (Q[0] * Sx + Q[1] * Sy + Q[2] * Sz).sum(axis=1) / 6.0
-    out[perm] = np.maximum(vol, 0.0)
-    return out
+    return np.maximum(vol, 0.0), ok
 
 
 def _pair_volumes(ca: np.ndarray, EA: np.ndarray, cb: np.ndarray, EB: np.ndarray,
@@ -219,7 +217,15 @@ def _pair_volumes(ca: np.ndarray, EA: np.ndarray, cb: np.ndarray, EB: np.ndarray
     todo = np.flatnonzero(~sep & ~b_in_a & ~a_in_b)
     for s in range(0, len(todo), chunk):
         ii = todo[s:s + chunk]
-        res[ii] = _clip_volume(cbu[ii], EBu[ii])
+        res[ii], ok = _clip_volume(cbu[ii], EBu[ii])
+        band = _TOL
+        while not ok.all():                              # near-degenerate: retry with a wider band
+            band *= 1e3
+            if band > 1e-5:
+                raise FloatingPointError(f"iou3d: inconsistent clipping for {int((~ok).sum())} pair(s)")
+            bad = ii[~ok]
+            res[bad], ok_bad = _clip_volume(cbu[bad], EBu[bad], band)
+            ii, ok = bad, ok_bad
     res[sep] = 0.0
     return np.minimum(res, np.minimum(volB, 1.0))
 
@@ -320,6 +326,8 @@ def _polytope_volume(N: np.ndarray, D: np.ndarray, tol: float) -> float:
     centroid = X.mean(axis=0)
     vol = 0.0
     for f in range(m):
+        if any(np.abs(N[f] - N[g]).max() <= tol and abs(D[f] - D[g]) <= tol for g in range(f)):
+            continue                                     # coincident planes bound one face, count it once
         on = np.abs(X @ N[f] - D[f]) <= tol
         P = X[on]
         if len(P) < 3:
