@@ -8,10 +8,11 @@ source and, for ``expand``/``valid``, puts the principal point at the canvas cen
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
+from .._xp import is_torch
 from .camera import Camera
 
 CanvasPolicy = Literal["expand", "same", "valid"]
@@ -39,11 +40,19 @@ def footprint(cam: Camera, A: np.ndarray) -> np.ndarray:
     return p[:, :2] / p[:, 2:3]
 
 
+def centred_intrinsics(K: Any, width: int, height: int) -> Any:
+    """K (..., 3, 3) with the principal point at the centre ((W'-1)/2, (H'-1)/2) of a width x height canvas.
+
+    fx, fy and skew are kept. numpy or torch (batched; a torch K stays differentiable).
+    """
+    K = K.clone() if is_torch(K) else np.array(K, dtype=np.float64, copy=True)
+    K[..., 0, 2] = (width - 1) / 2.0
+    K[..., 1, 2] = (height - 1) / 2.0
+    return K
+
+
 def _centred_camera(cam: Camera, width: int, height: int) -> Camera:
-    K = cam.K.copy()
-    K[0, 2] = (width - 1) / 2.0
-    K[1, 2] = (height - 1) / 2.0
-    return Camera(K, width, height)
+    return Camera(centred_intrinsics(cam.K, width, height), width, height)
 
 
 def _bound(cam: Camera, w: int, h: int, max_canvas: float, on_overflow: Overflow) -> tuple[int, int]:

@@ -11,15 +11,37 @@ from typing import Any
 
 import numpy as np
 
-from .._xp import like, matvec, namespace
+from .._xp import is_torch, like, matvec, mT, namespace
+from .homography import w_plane
 
 
-def w_map(H_inv: Any, width: int, height: int, dtype: Any = np.float32) -> np.ndarray:
-    """w(u', v') (height, width) over a destination canvas, from ``H_inv`` (3, 3), numpy."""
-    a, b, c = (np.asarray(H_inv, dtype=np.float64)[2]).tolist()
-    u = (a * np.arange(width) + c).astype(dtype)
-    v = (b * np.arange(height)).astype(dtype)
-    return v[:, None] + u[None, :]
+def plane_map(abc: Any, width: int, height: int, dtype: Any = np.float32) -> Any:
+    """Affine planes ``a u' + b v' + c`` over the pixel centres of a width x height canvas.
+
+    ``abc`` (..., 3) -> (..., height, width). ``a u' + c`` and ``b v'`` are evaluated in float64
+    and cast to ``dtype`` before the sum. numpy or torch (a torch ``dtype`` for torch input;
+    a numpy dtype is mapped to the torch one); torch input stays on its device and differentiable.
+    """
+    if is_torch(abc):
+        torch = namespace(abc)
+        abc64 = abc.to(torch.float64)
+        out = dtype if isinstance(dtype, torch.dtype) else torch.from_numpy(np.zeros(0, dtype)).dtype
+        cast = lambda x: x.to(out)  # noqa: E731
+    else:
+        abc64 = np.asarray(abc, dtype=np.float64)
+        cast = lambda x: x.astype(dtype)  # noqa: E731
+    a, b, c = abc64[..., 0:1], abc64[..., 1:2], abc64[..., 2:3]
+    u = cast(a * like(np.arange(width, dtype=np.float64), abc64) + c)
+    v = cast(b * like(np.arange(height, dtype=np.float64), abc64))
+    return v[..., :, None] + u[..., None, :]
+
+
+def w_map(H_inv: Any, width: int, height: int, dtype: Any = np.float32) -> Any:
+    """w(u', v') (..., height, width) over a destination canvas, from ``H_inv`` (..., 3, 3).
+
+    The plane of :func:`camrot.geometry.homography.w_plane` evaluated by :func:`plane_map`; numpy or torch.
+    """
+    return plane_map(w_plane(H_inv), width, height, dtype)
 
 
 def update_depth(z: Any, w: Any) -> Any:
@@ -48,14 +70,19 @@ def update_normals(n: Any, A: Any) -> Any:
     For a rotation or mirror A^-T = A. Zero (invalid) normals stay zero.
     """
     xp = namespace(n)
-    An = np.linalg.inv(np.asarray(A, dtype=np.float64)).T
-    out = matvec(like(An, n), n)
+    if is_torch(A):  # batched (..., 3, 3), kept differentiable
+        An = mT(namespace(A).linalg.inv(A)).to(dtype=n.dtype, device=n.device)
+    else:
+        An = like(np.linalg.inv(np.asarray(A, dtype=np.float64)).T, n)
+    out = matvec(An, n)
     norm = xp.sqrt((out * out).sum(-1, keepdims=True))
     return out / xp.where(norm > 0, norm, xp.ones_like(norm))
 
 
 def update_points(X: Any, A: Any) -> Any:
-    """Camera-frame points or point-map values (..., 3): ``X' = A X``."""
+    """Camera-frame points or point-map values (..., 3): ``X' = A X`` (A (3, 3), or batched torch (..., 3, 3))."""
+    if is_torch(A):
+        return matvec(A.to(dtype=X.dtype, device=X.device), X)
     return matvec(like(np.asarray(A, dtype=np.float64), X), X)
 
 

@@ -1,10 +1,11 @@
 """Mirrors and chirality (SPEC §4)."""
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
+from .._xp import is_torch
 from .camera import Camera
 
 MirrorAxis = Literal["horizontal", "vertical"]
@@ -31,14 +32,22 @@ def mirrored_camera(cam: Camera, axis: MirrorAxis = "horizontal") -> Camera:
     Horizontal: cx' = W-1-cx and skew' = -skew (u' = W-1-u for every point). Vertical:
     cy' = H-1-cy and skew' = -skew.
     """
-    K = cam.K.copy()
+    return Camera(mirrored_intrinsics(cam.K, cam.width, cam.height, axis), cam.width, cam.height)
+
+
+def mirrored_intrinsics(K: Any, width: int, height: int, axis: MirrorAxis = "horizontal") -> Any:
+    """K (..., 3, 3) of the mirrored image of a width x height camera (see :func:`mirrored_camera`).
+
+    Horizontal: cx' = W-1-cx, vertical: cy' = H-1-cy; skew' = -skew. numpy or torch (batched).
+    """
     mirror_matrix(axis)  # validates axis
-    K[0, 1] = -K[0, 1]
+    K = K.clone() if is_torch(K) else np.array(K, dtype=np.float64, copy=True)
+    K[..., 0, 1] = -K[..., 0, 1]
     if axis == "horizontal":
-        K[0, 2] = cam.width - 1 - K[0, 2]
+        K[..., 0, 2] = width - 1 - K[..., 0, 2]
     else:
-        K[1, 2] = cam.height - 1 - K[1, 2]
-    return Camera(K, cam.width, cam.height)
+        K[..., 1, 2] = height - 1 - K[..., 1, 2]
+    return K
 
 
 def chirality_fix(free_axis: int = 2) -> np.ndarray:
