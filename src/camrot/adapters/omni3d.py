@@ -15,18 +15,19 @@ agrees with the new image and K:
   recomputed; ``bbox`` (+ ``bbox_mode``) and ``area`` follow the 2D field they were taken from.
 - Nothing is dropped. ``in_canvas`` is added to every object: False when its projection misses
   the canvas (then ``bbox2D_trunc = [-1]*4``, ``truncation = 1`` and ``ignore = True`` if the record
-  carries Cube R-CNN's ``ignore``). Pixel counts (``segmentation_pts``, ``lidar_pts``) are kept when
+  carries Cube R-CNN's ``ignore``; a box that reaches behind the camera is ignored too). Pixel counts (``segmentation_pts``, ``lidar_pts``) are kept when
   the canvas holds the whole source image, else set to -1 (unknown).
 
 Canvas bounds for clipping: Omni3D's own files clip boxes to [0, W] x [0, H]
 (``box_bounds="omni3d"``, the default, so an identity transform reproduces them); pass
 ``box_bounds="pixel_centres"`` for camrot's [-0.5, W-0.5] convention (SPEC §1).
 
-Difference from Cube R-CNN's flip: Cube R-CNN mirrors the image and the pose
-(``diag(1,-1,-1) R diag(-1,-1,1)``, the same pose as camrot's) but keeps K, i.e. keeps ``cx``.
-The mirrored image's principal point is ``W-1-cx``, so every mirrored 3D point lands
-``(W-1-2cx)`` pixels off, which is ``Z (W-1-2cx) / fx`` metres at depth Z (SPEC writes
-``Z (W-2cx)/fx`` in Omni3D's [0, W] pixel convention). :func:`cubercnn_flip_error` measures it.
+Difference from Cube R-CNN's flip: Cube R-CNN mirrors the image, maps 2D targets by detectron2's
+``x' = W - x`` and mirrors the pose (``diag(1,-1,-1) R diag(-1,-1,1)``, the same pose as camrot's),
+but keeps K, i.e. keeps ``cx``. The 3D centre it trains on (the flipped 2D centre back-projected
+with the old K at the old depth) is then ``Z (W - 2 cx) / fx`` metres from the true mirrored
+centre (SPEC §4); zero only when cx = W/2. camrot moves the principal point with the image
+(cx' = W-1-cx, pixel centres). :func:`cubercnn_flip_error` simulates it on a record.
 """
 from __future__ import annotations
 
@@ -194,8 +195,8 @@ def transform_annotation(anno: dict, T: CameraTransform, *, near: float = 0.05,
     if in_canvas is None:
         in_canvas = True
     a["in_canvas"] = in_canvas
-    if not in_canvas and "ignore" in a:
-        a["ignore"] = True
+    if "ignore" in a and (not in_canvas or a.get("behind_camera") is True):
+        a["ignore"] = True          # Cube R-CNN's is_ignore rules for these two cases
     if not whole_image_kept:
         for key in ("segmentation_pts", "lidar_pts"):
             if key in a and not is_unknown(a[key]):
@@ -210,7 +211,7 @@ def transform_annotation(anno: dict, T: CameraTransform, *, near: float = 0.05,
         else:
             a["bbox"] = _to_mode(new, mode)
         if "area" in a:
-            b = np.asarray(_to_mode(a["bbox"], XYXY_ABS) if mode == XYXY_ABS else a["bbox"], float)
+            b = np.asarray(a["bbox"], dtype=np.float64)
             a["area"] = float(max(b[2], 0) * max(b[3], 0)) if mode == XYWH_ABS else _area(b)
     return a
 
