@@ -37,10 +37,9 @@ from typing import Any, Literal, Sequence
 
 import numpy as np
 
-from ..geometry.camera import Camera
 from ..geometry.cuboids import clipped_projection_boxes, cuboid_corners, omni3d_extent
 from ..geometry.virtual import VIRTUAL_FOCAL, from_virtual_depth, to_virtual_depth
-from ..io.omni3d import BOX_FIELDS, UNKNOWN, image_camera, is_unknown
+from ..io.omni3d import UNKNOWN, image_camera, is_unknown
 from ..policy import RandomCameraRotation
 from ..transform import CameraTransform
 
