@@ -154,6 +154,29 @@ def test_mmseg1_style_keys(sun_frame):
     assert out["img_shape"] == out["img"].shape[:2]
 
 
+def test_kitti_kbcrop_backprojection(camrot_data):
+    """KITTI: sparse LiDAR depth (uint16 / 256 format), KBCrop (K not updated by the toolbox), K from P_rect_02."""
+    from camrot.adapters.depth import kb_crop_box
+    from camrot.io import kitti, kitti_depth
+
+    fr = kitti.load_frame(camrot_data / "kitti" / "training", "000001")
+    H, W = fr.image.shape[:2]
+    depth = np.rint(kitti_depth.lidar_depth_map(fr.points, fr.calib, W, H) * 256) / 256
+    x0, y0, w, h = box = kb_crop_box(W, H)
+    assert box == (13, 23, 1216, 352)
+    P2 = fr.calib["P2"]                                     # what the toolbox's cam_intrinsic_dict holds
+    res = dict(img=fr.image[y0:y0 + h, x0:x0 + w].copy(), depth_gt=depth[y0:y0 + h, x0:x0 + w].astype(np.float32),
+               depth_fields=["depth_gt"], cam_intrinsic=P2.tolist(), img_shape=(h, w, 3))
+    src = res["depth_gt"].copy()
+    out = CamRot3D(preset="kitti_mvxnet", crops=[box], source_size=(W, H), p=1.0, roll=(2, 2), seed=1)(res)
+    K_true = P2[:, :3].copy()
+    K_true[0, 2] -= x0
+    K_true[1, 2] -= y0
+    err, frac = backprojection_error(src, K_true, out["depth_gt"], np.array(out["cam_intrinsic"]),
+                                     out["camrot_transform"].R)
+    assert len(err) > 5000 and frac > 0.99 and np.percentile(err, 99) < 1e-4
+
+
 def test_default_preset_is_the_papers(nyu_frames):
     step = CamRot3D(crops=[NYU_CROP], source_size=(640, 480), seed=0)
     pol = step.policy

@@ -17,7 +17,7 @@ import camrot
 from camrot.adapters.omni3d import (Omni3DAugment, clip_to_canvas, cubercnn_flip_error, cubercnn_flip_pose,
                                     transform_record)
 from camrot.io.sunrgbd import upright_to_camera
-from camrot.io.omni3d import (JsonLayout, cuboid_arrays, dumps_omni3d, image_camera, is_unknown, read_omni3d,
+from camrot.io.omni3d import (JsonLayout, cuboid_arrays, dataset_from_records, dumps_omni3d, image_camera, is_unknown, read_omni3d,
                               write_omni3d)
 
 # README: local signs (x = L, y = H, z = W), corners = R_cam @ local + center_cam
@@ -98,6 +98,19 @@ def test_layout_detection_is_verified(frame, tmp_path):
     p.write_text(json.dumps(d.data).replace("0.0,", "0.00,"))        # not json's float style
     odd = read_omni3d(p)
     assert not odd.exact_layout and json.loads(dumps_omni3d(odd)) == json.loads(p.read_text())
+
+
+def test_records_round_trip_and_offline_augmented_copy(frame, tmp_path):
+    _, ds, rec, img, _ = frame
+    assert dumps_omni3d(dataset_from_records(list(ds.records()), ds)) == dumps_omni3d(ds)
+    T = camrot.rotation(image_camera(rec), yaw=7, roll=-4).then(camrot.mirror(camrot.rotation(
+        image_camera(rec), yaw=7, roll=-4).dst))
+    new = transform_record(rec, img, T).record
+    new["file_path"] = "images/000001_aug.jpg"
+    aug = dataset_from_records([new], ds)
+    write_omni3d(aug, tmp_path / "aug.json")
+    back = next(read_omni3d(tmp_path / "aug.json").records())
+    assert back == new and list(read_omni3d(tmp_path / "aug.json").data) == list(ds.data)
 
 
 def test_types_and_unknowns_survive(frame, tmp_path):

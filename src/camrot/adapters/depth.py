@@ -10,7 +10,8 @@ of the image it receives, which the toolbox does not provide:
 
 - the toolbox's NYU ``cam_intrinsic`` is malformed: ``[[fx, 0, cx], [fy, 0, cy], [0, 0, 1]]``
   (fy sits at [1][0]); :func:`fix_cam_intrinsic` repairs it;
-- its ``NYUCrop`` ([45:472, 43:608]) and ``RandomCrop`` never update K.
+- its ``NYUCrop`` ([45:472, 43:608]), ``KBCrop`` (KITTI, :func:`kb_crop_box`) and ``RandomCrop``
+  never update K.
 
 So build K from fx, fy, cx, cy plus the crops applied before this step (``intrinsics=`` and
 ``crops=`` arguments, or :func:`camera_after_crops`). Once a camrot step has run, it stores the
@@ -75,6 +76,11 @@ def camera_after_crops(K: Any, width: int, height: int, crops: Sequence[Sequence
         x0, y0, w, h = (int(v) for v in c)
         cam = cam.cropped(x0, y0, w, h)
     return cam
+
+
+def kb_crop_box(width: int, height: int, crop_height: int = 352, crop_width: int = 1216) -> tuple[int, int, int, int]:
+    """The toolbox's KBCrop (KITTI) as (x0, y0, w, h): bottom rows, horizontally centred."""
+    return int((width - crop_width) / 2), int(height - crop_height), crop_width, crop_height
 
 
 def nyu_toolbox_camera(cam_in: Sequence[float] = NYU_CAM_IN) -> Camera:

@@ -158,6 +158,35 @@ class Omni3DDataset:
         return Omni3DDataset(copy.deepcopy(self.data), copy.deepcopy(self.layout), self.path, self.exact_layout)
 
 
+def dataset_from_records(records: list[dict], template: Omni3DDataset | None = None) -> Omni3DDataset:
+    """Build a dataset from per-image records (inverse of :meth:`Omni3DDataset.records`).
+
+    Each record's ``annotations`` go to the top-level list (in record order), the rest becomes the
+    image dict. ``info``, ``categories`` and any other top-level keys, and the layout, come from
+    ``template`` when given (e.g. to write an offline-augmented copy of a dataset).
+    """
+    data: dict[str, Any] = {}
+    if template is not None:
+        data = {k: copy.deepcopy(v) for k, v in template.data.items() if k not in ("images", "annotations")}
+    images, annotations = [], []
+    for rec in records:
+        images.append({k: copy.deepcopy(v) for k, v in rec.items() if k != "annotations"})
+        annotations.extend(copy.deepcopy(rec.get("annotations", [])))
+    ordered: dict[str, Any] = {}
+    keys = list(template.data) if template is not None else ["info", "images", "categories", "annotations"]
+    for k in keys:
+        if k == "images":
+            ordered[k] = images
+        elif k == "annotations":
+            ordered[k] = annotations
+        elif k in data:
+            ordered[k] = data[k]
+    ordered.setdefault("images", images)
+    ordered.setdefault("annotations", annotations)
+    layout = copy.deepcopy(template.layout) if template is not None else JsonLayout()
+    return Omni3DDataset(ordered, layout)
+
+
 def read_omni3d(path: PathLike, verify_layout: bool = True) -> Omni3DDataset:
     """Read an Omni3D JSON file, keeping every field, its order, JSON type and the file layout.
 
