@@ -142,27 +142,30 @@ def _clip_volume(cb: np.ndarray, EB: np.ndarray, band: float = _TOL) -> tuple[np
         db -= 0.5
         ina = da <= band
         inb = db <= band
-        np.minimum(da, 0.0, out=da, where=ina)           # "in" ends of crossing edges count as on the plane
-        np.minimum(db, 0.0, out=db, where=inb)
-        out_a = ~ina
-        out_b = ~inb
-        exit_f = (ina & out_b).astype(np.float64)
-        entry_f = (out_a & inb).astype(np.float64)
-        n_exit = exit_f.sum(axis=2)
-        ok &= ((n_exit <= 1) & (n_exit == entry_f.sum(axis=2))).all(axis=1)
-        den = db - da
-        den[ina == inb] = np.inf
-        r = np.reciprocal(den, out=den)                  # 0 where the edge does not cross
-        xe = np.empty((3, P, n))
-        ye = np.empty((3, P, n))
-        for c in range(3):
-            X = db * a[c]
-            X -= da * b[c]
-            X *= r                                       # symmetric in (a, b): shared vertices agree
-            xe[c] = np.einsum("pfs,pfs->pf", X, exit_f)  # exit point (a in, b out)
-            ye[c] = np.einsum("pfs,pfs->pf", X, entry_f)  # entry point (a out, b in)
-            np.copyto(a[c], X, where=out_a)              # X, or 0 when both ends are out
-            np.copyto(b[c], X, where=out_b)
+        exit_m = ina > inb                               # a in, b out
+        entry_m = inb > ina                              # a out, b in
+        n_exit = exit_m.sum(axis=2)
+        ok &= ((n_exit <= 1) & (n_exit == entry_m.sum(axis=2))).all(axis=1)
+        # the few crossing edges (at most 2 per face): new vertex X, symmetric in (a, b) so that
+        # the two faces sharing an edge compute the same bits; an "in" end counts as on the plane
+        # (distance min(d, 0)), so X is a convex combination of a and b
+        xe = np.zeros((3, P, n))
+        ye = np.zeros((3, P, n))
+        pp, ff, ss = np.nonzero(exit_m)                  # a in, b out: b <- X, exit point
+        d0 = np.minimum(da[pp, ff, ss], 0.0)
+        d1 = db[pp, ff, ss]
+        X = (d1 * a[:, pp, ff, ss] - d0 * b[:, pp, ff, ss]) / (d1 - d0)
+        xe[:, pp, ff] = X
+        b[:, pp, ff, ss] = X
+        pp, ff, ss = np.nonzero(entry_m)                 # a out, b in: a <- X, entry point
+        d0 = da[pp, ff, ss]
+        d1 = np.minimum(db[pp, ff, ss], 0.0)
+        X = (d1 * a[:, pp, ff, ss] - d0 * b[:, pp, ff, ss]) / (d1 - d0)
+        ye[:, pp, ff] = X
+        a[:, pp, ff, ss] = X
+        both_out = ~(ina | inb)
+        np.copyto(a, 0.0, where=both_out[None])          # edges wholly outside collapse to the origin
+        np.copyto(b, 0.0, where=both_out[None])
         Ea[:, :, :n, n] = xe                             # closing segment exit -> entry
         Eb[:, :, :n, n] = ye
         Ea[:, :, n, :n] = ye                             # the cap: reversed closing segments
