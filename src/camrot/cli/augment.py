@@ -280,6 +280,9 @@ def omni3d_finish(cfg: Config, units: list[tuple[int, str, int]]) -> Path:
         info["camrot_augment"] = dict(copies=cfg.copies, seed=cfg.seed, policy=cfg.policy)
     path = Path(cfg.out) / Path(src.path).name
     write_omni3d(out, path)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)  # write_omni3d's temp file is created 0600
     return path
 
 
