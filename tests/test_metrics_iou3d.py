@@ -311,3 +311,51 @@ def test_nearly_coincident_faces_match_scipy(eps):
         assert known.mean() > 0.9
         worst = max(worst, np.abs(got - want)[known].max())
     assert worst < 1e-6
+
+
+# ---- boxes from public pytorch3d bug reports (inputs quoted from the issues; answers from our oracles)
+
+# facebookresearch/pytorch3d#1082 (comment 2023-11-12): box3d_overlap returned IoU 1.23788 on CUDA.
+P3D_1082_A = [[19.7804, -4.8337, -1.2441], [24.3597, -4.8431, -1.2441], [24.3648, -2.3689, -1.2441],
+              [19.7855, -2.3595, -1.2441], [19.7804, -4.8337, 0.8192], [24.3597, -4.8431, 0.8192],
+              [24.3648, -2.3689, 0.8192], [19.7855, -2.3595, 0.8192]]
+P3D_1082_B = [[19.8159, -4.8659, -1.2500], [24.4267, -4.8794, -1.2500], [24.4341, -2.3641, -1.2500],
+              [19.8233, -2.3506, -1.2500], [19.8159, -4.8659, 0.8500], [24.4267, -4.8794, 0.8500],
+              [24.4341, -2.3641, 0.8500], [19.8233, -2.3506, 0.8500]]
+# facebookresearch/pytorch3d#1551: a box in city coordinates gave IoU 0.5 with itself.
+P3D_1551_A = [[-24931.9805, 40325.3438, -254.5391], [-24931.1562, 40325.4336, -254.5391],
+              [-24931.3105, 40326.8789, -254.5391], [-24932.1348, 40326.7891, -254.5391],
+              [-24931.9805, 40325.3438, -253.7584], [-24931.1562, 40325.4336, -253.7584],
+              [-24931.3105, 40326.8789, -253.7584], [-24932.1348, 40326.7891, -253.7584]]
+# facebookresearch/pytorch3d#1429 case 1: results varied with the boxes' scale (pixel units, z = +-1).
+P3D_1429_A = [[844.4573, 545.2485, 1.0], [876.2981, 549.7680, 1.0], [865.3027, 627.2315, 1.0],
+              [833.4619, 622.7120, 1.0], [844.4573, 545.2485, -1.0], [876.2981, 549.7680, -1.0],
+              [865.3027, 627.2315, -1.0], [833.4619, 622.7120, -1.0]]
+P3D_1429_B = [[847.1049, 545.0182, 1.0], [878.9629, 550.2360, 1.0], [866.2220, 628.0273, 1.0],
+              [834.3640, 622.8095, 1.0], [847.1049, 545.0182, -1.0], [878.9629, 550.2360, -1.0],
+              [866.2220, 628.0273, -1.0], [834.3640, 622.8095, -1.0]]
+
+
+def test_pytorch3d_issue_1429_scale_and_offset():
+    a, b = np.array([P3D_1429_A]), np.array([P3D_1429_B])
+    got = iou3d(a, b)[0, 0]
+    assert got == pytest.approx(scipy_iou(a[0], b[0]), abs=1e-6)
+    off = a.mean(axis=(0, 1))
+    for scale in (1e-3, 1e-2, 1.0, 1e2):
+        assert iou3d((a - off) * scale, (b - off) * scale)[0, 0] == pytest.approx(got, abs=1e-9)
+
+
+def test_pytorch3d_issue_boxes():
+    a = np.array([P3D_1082_A], dtype=np.float32)
+    b = np.array([P3D_1082_B], dtype=np.float32)
+    got = iou3d(a, b)[0, 0]
+    assert 0.0 < got <= 1.0
+    assert got == pytest.approx(scipy_iou(a[0].astype(float), b[0].astype(float)), abs=1e-6)
+    assert got == pytest.approx(iou3d(a - a.mean(axis=(0, 1)), b - a.mean(axis=(0, 1)))[0, 0], abs=1e-6)
+    c = np.array([P3D_1551_A], dtype=np.float32)
+    assert iou3d(c, c)[0, 0] == pytest.approx(1.0, abs=1e-9)
+    c64 = c.astype(np.float64)                               # (a float32 shift at 4e4 m would round by 4 mm)
+    local = c64 - c64.mean(axis=(0, 1))
+    d = np.array([0.2, 0.05, 0.0])
+    assert iou3d(c64, c64 + d)[0, 0] == pytest.approx(iou3d(local, local + d)[0, 0], abs=1e-9)
+    assert iou3d(c64, c64 + d)[0, 0] == pytest.approx(scipy_iou(local[0], local[0] + d), abs=1e-7)
