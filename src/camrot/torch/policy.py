@@ -1,0 +1,133 @@
+"""Random camera rotation of a collated batch on its device (a kornia.augmentation-style module)."""
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from torch import nn
+
+from ..geometry.canvas import Overflow
+from ..policy import AngleRange, _prob, _range
+from .transform import BatchedCameraTransform, Canvas, Interpolation, apply_to_batch, rotation
+
+
+class RandomCameraRotation(nn.Module):
+    """Randomly rotate (and optionally mirror) every camera of a batch about its optical centre.
+
+    The torch counterpart of :class:`camrot.RandomCameraRotation` for (B, C, H, W) batches after
+    collation; same parameters and the same draws (per sample 5 uniforms: fire, yaw, pitch, roll,
+    mirror), but drawn with torch on the batch's device.
+
+    Args:
+        yaw, pitch, roll: max angle in degrees (uniform in [-max, max]) or an explicit (low, high).
+        p: probability that a sample's rotation fires (otherwise its angles are 0).
+        mirror: probability of a horizontal, chirality-safe mirror (after the rotation).
+        canvas: ``'same'`` (K' = K), ``(H', W')`` (principal point at the canvas centre for every
+            sample, including samples whose rotation did not fire) or ``'expand'`` (the smallest
+            common canvas holding every sample's core expand canvas; one host sync per batch).
+        interpolation, fill: for ``image``; masks, labels and depth are always nearest.
+        free_axis, chirality: cuboid mirror convention (Omni3D: free_axis=2).
+        seed: an int makes the module's own generator reproducible (per device); None uses
+            torch's global RNG (reproducible under ``torch.manual_seed``).
+
+    ``forward(batch, generator=None)`` takes a dict with ``image`` (B, C, H, W) and ``K`` (B, 3, 3)
+    and any of the keys of :data:`camrot.torch.TARGETS`, and returns ``(out, T)``: the updated dict
+    (plus ``valid_mask`` and ``transform``) and the sampled :class:`BatchedCameraTransform`, so a
+    model can be told its cameras (``T.K``, ``T.R``). ``inverse(predictions, T)`` maps predictions
+    (dense maps, points, cuboids, ...) from the augmented cameras back to the original ones.
+
+    Gradients: the warp is differentiable in the image and dense inputs (like grid_sample). The
+    sampled angles are drawn without gradient; use :func:`camrot.torch.rotation` with angle
+    tensors that require grad to differentiate with respect to angles.
+    """
+
+    def __init__(self, yaw: AngleRange = 0.0, pitch: AngleRange = 0.0, roll: AngleRange = 0.0, p: float = 1.0,
+                 mirror: float = 0.0, canvas: Canvas = "same", interpolation: Interpolation = "bilinear",
+                 fill: float = 0.0, max_canvas: float = 3.0, on_overflow: Overflow = "error", free_axis: int = 2,
+                 chirality: str = "safe", seed: int | None = None) -> None:
+        super().__init__()
+        self.yaw, self.pitch, self.roll = _range("yaw", yaw), _range("pitch", pitch), _range("roll", roll)
+        self.p, self.mirror = _prob("p", p), _prob("mirror", mirror)
+        if isinstance(canvas, str) and canvas not in ("same", "expand"):
+            raise ValueError(f"canvas must be 'same', 'expand' or a (height, width) size, got {canvas!r}")
+        self.canvas = canvas if isinstance(canvas, str) else tuple(int(v) for v in canvas)
+        if interpolation not in ("nearest", "bilinear", "bicubic"):
+            raise ValueError(f"interpolation must be 'nearest', 'bilinear' or 'bicubic', got {interpolation!r}")
+        self.interpolation, self.fill = interpolation, float(fill)
+        self.max_canvas, self.on_overflow = max_canvas, on_overflow
+        if chirality not in ("safe", "naive"):
+            raise ValueError(f"chirality must be 'safe' or 'naive', got {chirality!r}")
+        self.free_axis, self.chirality = free_axis, chirality
+        if seed is not None and not isinstance(seed, int):
+            raise TypeError(f"seed must be an int or None, got {type(seed).__name__}")
+        self.seed = seed
+        self._generators: dict[torch.device, torch.Generator] = {}
+        self.last_transform: BatchedCameraTransform | None = None
+
+    def _generator(self, device: torch.device) -> torch.Generator | None:
+        if self.seed is None:
+            return None
+        if device not in self._generators:
+            self._generators[device] = torch.Generator(device=device).manual_seed(self.seed)
+        return self._generators[device]
+
+    def sample_params(self, batch_size: int, device: Any = "cpu", dtype: torch.dtype = torch.float32,
+                      generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+        """Draw per-sample ``fired``, ``yaw``, ``pitch``, ``roll`` (degrees) and ``mirrored`` on ``device``.
+
+        Uses ``generator`` (on its own device, then moved), else the module's seeded generator,
+        else torch's global RNG. Always draws (B, 5) uniforms, like the core policy.
+        """
+        device = torch.device(device)
+        g = generator if generator is not None else self._generator(device)
+        gdev = g.device if g is not None else device
+        u = torch.rand((batch_size, 5), generator=g, device=gdev, dtype=dtype).to(device)
+        fired = u[:, 0] < self.p
+        ang = [torch.where(fired, lo + (hi - lo) * u[:, i + 1], torch.zeros_like(u[:, 0]))
+               for i, (lo, hi) in enumerate((self.yaw, self.pitch, self.roll))]
+        return {"fired": fired, "yaw": ang[0], "pitch": ang[1], "roll": ang[2], "mirrored": u[:, 4] < self.mirror}
+
+    def build(self, K: torch.Tensor, image_size: tuple[int, int], params: dict[str, torch.Tensor]) -> BatchedCameraTransform:
+        """The deterministic batched transform for drawn parameters."""
+        return rotation(K, image_size, params["yaw"], params["pitch"], params["roll"], mirror=params["mirrored"],
+                        canvas=self.canvas, max_canvas=self.max_canvas, on_overflow=self.on_overflow,
+                        validate=K.device.type == "cpu")
+
+    def sample_transform(self, K: torch.Tensor, image_size: tuple[int, int],
+                         generator: torch.Generator | None = None) -> BatchedCameraTransform:
+        """Sample a batched transform for intrinsics K (B, 3, 3) and source size (H, W)."""
+        dt = K.dtype if K.dtype in (torch.float32, torch.float64) else torch.float32
+        return self.build(K, image_size, self.sample_params(K.shape[0], K.device, dt, generator))
+
+    def forward(self, batch: dict, generator: torch.Generator | None = None) -> tuple[dict, BatchedCameraTransform]:
+        if not isinstance(batch, dict):
+            raise TypeError(f"batch must be a dict, got {type(batch).__name__}")
+        for k in ("image", "K"):
+            if k not in batch:
+                raise ValueError(f"batch needs key {k!r} (has {sorted(batch)})")
+        img, K = batch["image"], batch["K"]
+        if not isinstance(img, torch.Tensor) or img.ndim != 4:
+            raise TypeError("batch['image'] must be a (B, C, H, W) tensor")
+        T = self.sample_transform(K.to(img.device), tuple(img.shape[-2:]), generator)
+        self.last_transform = T
+        return self.apply(T, batch), T
+
+    def apply(self, T: BatchedCameraTransform, batch: dict) -> dict:
+        """Apply a given batched transform to a batch dict with this module's options."""
+        return apply_to_batch(T, batch, interpolation=self.interpolation, fill=self.fill,
+                              free_axis=self.free_axis, chirality=self.chirality)
+
+    def inverse(self, batch: dict, transform: BatchedCameraTransform | None = None) -> dict:
+        """Map predictions made in the augmented cameras back to the original cameras.
+
+        ``batch`` holds any keys of :data:`camrot.torch.TARGETS` (dense maps on the augmented
+        canvas, points, cuboids, keypoints, ...); ``transform`` defaults to the last sampled one.
+        """
+        T = transform if transform is not None else self.last_transform
+        if T is None:
+            raise ValueError("no transform: pass the one returned by forward()")
+        return self.apply(T.inverse(), batch)
+
+    def extra_repr(self) -> str:
+        return (f"yaw={self.yaw}, pitch={self.pitch}, roll={self.roll}, p={self.p}, mirror={self.mirror}, "
+                f"canvas={self.canvas!r}, seed={self.seed}")
