@@ -68,23 +68,27 @@ def match_image(ious: Any, scores: Any, gt_ignore: Any = None, gt_depth: Any = N
     scores_s = scores[order]
     D = len(order)
     iou_s = ious[order] if D else np.zeros((0, G))
-    gorder = np.argsort(gi, kind="mergesort")            # regular gts first
+    gorder = np.argsort(gi, kind="mergesort").tolist()   # regular gts first
+    gil = gi.tolist()
+    rows = iou_s.tolist()
     dtm = np.full((T, D), -1, dtype=int)
-    gtm = np.zeros((T, G), dtype=bool)
-    for t, th in enumerate(thr):
+    for t, th in enumerate(thr.tolist()):
+        taken = [False] * G
+        lo_t = min(th, 1 - 1e-10)
         for d in range(D):
-            best, m = min(th, 1 - 1e-10), -1
+            row = rows[d]
+            best, m = lo_t, -1
             for g in gorder:
-                if gtm[t, g]:
+                if taken[g]:
                     continue
-                if m > -1 and not gi[m] and gi[g]:
-                    break
-                if iou_s[d, g] < best:
+                if m > -1 and not gil[m] and gil[g]:
+                    break                                # holds a regular gt: never move to an ignored one
+                if row[g] < best:
                     continue
-                best, m = iou_s[d, g], g
+                best, m = row[g], g
             if m > -1:
                 dtm[t, d] = m
-                gtm[t, m] = True
+                taken[m] = True
     matched = dtm >= 0
     dt_ig = np.zeros((T, D), bool)
     dt_ig[matched] = gi[dtm[matched]]

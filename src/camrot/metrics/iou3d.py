@@ -244,20 +244,20 @@ def _pairwise(corners_a: Any, corners_b: Any, aligned: bool) -> tuple[np.ndarray
         ca, cb = ca - off, cb - off
     va = np.abs(np.linalg.det(EA)) if len(EA) else np.zeros(0)
     vb = np.abs(np.linalg.det(EB)) if len(EB) else np.zeros(0)
+    def radius(E: np.ndarray) -> np.ndarray:              # circumradius of a parallelepiped
+        return 0.5 * np.linalg.norm(np.einsum("nij,kj->nki", E, CORNER_SIGNS), axis=2).max(axis=1)
+    ra = radius(EA) if len(EA) else np.zeros(0)
+    rb = radius(EB) if len(EB) else np.zeros(0)
     if aligned:
         ia = ib = np.arange(len(ca))
         shape: tuple[int, ...] = (len(ca),)
-        cand = np.ones(len(ca), dtype=bool)
+        d2 = ((ca - cb) ** 2).sum(-1)
     else:
         ia, ib = np.meshgrid(np.arange(len(ca)), np.arange(len(cb)), indexing="ij")
         ia, ib = ia.ravel(), ib.ravel()
         shape = (len(ca), len(cb))
-        # bounding spheres (circumradius of a parallelepiped = 1/2 max |E s|)
-        def radius(E: np.ndarray) -> np.ndarray:
-            return 0.5 * np.linalg.norm(np.einsum("nij,kj->nki", E, CORNER_SIGNS), axis=2).max(axis=1)
-        ra, rb = (radius(EA), radius(EB)) if len(ia) else (np.zeros(0), np.zeros(0))
         d2 = ((ca[:, None, :] - cb[None, :, :]) ** 2).sum(-1).ravel() if len(ia) else np.zeros(0)
-        cand = d2 < (ra[ia] + rb[ib]) ** 2
+    cand = d2 < (ra[ia] + rb[ib]) ** 2                    # bounding spheres overlap
     inter = np.zeros(len(ia))
     ci = np.flatnonzero(cand)
     rel = _pair_volumes(ca[ia[ci]], EA[ia[ci]], cb[ib[ci]], EB[ib[ci]])

@@ -40,24 +40,38 @@ def load_json(path_or_obj: Any) -> Any:
     return path_or_obj
 
 
-def _box(d: dict[str, Any], corner_keys: Iterable[str], rot_keys: Iterable[str]) -> dict[str, np.ndarray]:
-    """-> dict(corners (8,3), R (3,3), center (3,), dims [W,H,L] (3,)) from an annotation/prediction."""
-    corners = next((np.asarray(d[k], float) for k in corner_keys if d.get(k) is not None), None)
-    R = next((np.asarray(d[k], float) for k in rot_keys if d.get(k) is not None), None)
-    if R is not None and d.get("center_cam") is not None and d.get("dimensions") is not None:
-        center = np.asarray(d["center_cam"], float)
-        dims = np.asarray(d["dimensions"], float)
-        if corners is None:
-            corners = cuboid_corners(R, center, omni3d_extent(dims))
-    elif corners is not None:
-        R, center, extent = (x[0] for x in pose_from_corners(corners[None]))
-        dims = extent[[2, 1, 0]]
-    else:
-        raise ValueError(f"entry {d.get('id', '?')} of image {d.get('image_id', '?')} has no 3D box: needs "
-                         f"one of {list(corner_keys)} or center_cam + dimensions + one of {list(rot_keys)}")
-    if corners.shape != (8, 3):
-        raise ValueError(f"3D box corners must be 8x3, got {corners.shape}")
-    return {"corners": corners, "R": R, "center": center, "dims": dims}
+def _boxes(entries: list[dict[str, Any]], corner_keys: tuple[str, ...], rot_keys: tuple[str, ...]
+           ) -> list[dict[str, np.ndarray]]:
+    """-> per entry dict(corners (8,3), R (3,3), center (3,), dims [W,H,L] (3,)); corners of
+    entries given as (center_cam, dimensions, rotation) are built in one vectorised call."""
+    out: list[dict[str, np.ndarray]] = []
+    todo: list[int] = []
+    for d in entries:
+        corners = next((np.asarray(d[k], float) for k in corner_keys if d.get(k) is not None), None)
+        R = next((np.asarray(d[k], float) for k in rot_keys if d.get(k) is not None), None)
+        if R is not None and d.get("center_cam") is not None and d.get("dimensions") is not None:
+            box = {"corners": corners, "R": R, "center": np.asarray(d["center_cam"], float),
+                   "dims": np.asarray(d["dimensions"], float)}
+            if R.shape != (3, 3) or box["center"].shape != (3,) or box["dims"].shape != (3,):
+                raise ValueError(f"entry {d.get('id', '?')} of image {d.get('image_id', '?')}: bad rotation, "
+                                 "center_cam or dimensions shape")
+            if corners is None:
+                todo.append(len(out))
+        elif corners is not None:
+            R, center, extent = (x[0] for x in pose_from_corners(corners[None]))
+            box = {"corners": corners, "R": R, "center": center, "dims": extent[[2, 1, 0]]}
+        else:
+            raise ValueError(f"entry {d.get('id', '?')} of image {d.get('image_id', '?')} has no 3D box: needs "
+                             f"one of {list(corner_keys)} or center_cam + dimensions + one of {list(rot_keys)}")
+        if box["corners"] is not None and box["corners"].shape != (8, 3):
+            raise ValueError(f"3D box corners must be 8x3, got {box['corners'].shape}")
+        out.append(box)
+    if todo:
+        C = cuboid_corners(np.stack([out[i]["R"] for i in todo]), np.stack([out[i]["center"] for i in todo]),
+                           omni3d_extent(np.stack([out[i]["dims"] for i in todo])))
+        for i, c in zip(todo, C):
+            out[i]["corners"] = c
+    return out
 
 
 def _depth(d: dict[str, Any], box: dict[str, np.ndarray]) -> float:
@@ -104,8 +118,8 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
     id2name, names = _category_maps(gt, preds)
 
     anns = list(gt.get("annotations", []))
-    gboxes = [_box(a, ("bbox3D_cam", "bbox3D"), ("R_cam", "pose")) for a in anns]
-    pboxes = [_box(p, ("bbox3D", "bbox3D_cam"), ("pose", "R_cam")) for p in preds]
+    gboxes = _boxes(anns, ("bbox3D_cam", "bbox3D"), ("R_cam", "pose"))
+    pboxes = _boxes(preds, ("bbox3D", "bbox3D_cam"), ("pose", "R_cam"))
     for i, p in enumerate(preds):
         if "score" not in p:
             raise ValueError(f"prediction {i} has no score")
@@ -120,13 +134,18 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
         return bool(a.get("ignore3D", False) or a.get("ignore", False) or (a.get("valid3D", True) is False)
                     or a.get("behind_camera", False))
 
+    # all (prediction, gt) pairs of all groups in one vectorised call
+    pc = np.stack([b["corners"] for b in pboxes]) if pboxes else np.zeros((0, 8, 3))
+    gc = np.stack([b["corners"] for b in gboxes]) if gboxes else np.zeros((0, 8, 3))
+    pair_p = [i for pi, gj in groups.values() for i in pi for _ in gj]
+    pair_g = [j for pi, gj in groups.values() for _ in pi for j in gj]
+    flat = iou3d(pc[pair_p], gc[pair_g], aligned=True) if pair_p else np.zeros(0)
     evals: dict[tuple[str, str], list[Any]] = defaultdict(list)
     ious_by_group: dict[tuple[Any, str], np.ndarray] = {}
+    start = 0
     for key, (pi, gj) in groups.items():
-        if pi and gj:
-            ious = iou3d(np.stack([pboxes[i]["corners"] for i in pi]), np.stack([gboxes[j]["corners"] for j in gj]))
-        else:
-            ious = np.zeros((len(pi), len(gj)))
+        ious = flat[start:start + len(pi) * len(gj)].reshape(len(pi), len(gj))
+        start += len(pi) * len(gj)
         ious_by_group[key] = ious
         scores = [float(preds[i]["score"]) for i in pi]
         gig = [gt_ignored(anns[j]) for j in gj]
