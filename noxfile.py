@@ -20,7 +20,9 @@ nox.options.reuse_existing_virtualenvs = True
 nox.options.error_on_missing_interpreters = True
 
 TORCH = "torch==2.13.0"
-PINS = ["numpy<2", "opencv-python==4.11.0.86", "opencv-python-headless==4.11.0.86"]
+# numpy<2 and opencv 4.11 for mmdet3d 1.4; setuptools: torch 2.13 asks >=77.0.3, and mmengine 0.10.7
+# imports pkg_resources (Config's `mmdet3d::` base configs), which setuptools 81 removed.
+PINS = ["numpy<2", "opencv-python==4.11.0.86", "opencv-python-headless==4.11.0.86", "setuptools>=77.0.3,<81"]
 TEST_DEPS = ["pytest>=7", "hypothesis>=6", "shapely>=2", "scipy>=1.10", "imageio>=2.31", "tqdm>=4.60"]
 
 
@@ -43,7 +45,6 @@ def mmdet3d(session: nox.Session) -> None:
     session.install("mmengine==0.10.7", whl, *PINS)
     session.install("mmdet==3.3.0", "mmdet3d==1.4.0", *PINS)
     session.install("-e", ".", *TEST_DEPS, *PINS)
-    # mmcv 2.1.0 / mmdet3d 1.4 use pkg_resources at import time in places; keep a setuptools that has it.
     session.run("python", "-c", "import mmcv, mmcv.ops, mmdet, mmdet3d; "
                 "print('mmcv', mmcv.__version__, 'mmdet', mmdet.__version__, 'mmdet3d', mmdet3d.__version__)")
     session.run("python", "-m", "pytest", "-q", "-p", "no:cacheprovider", "tests/mmdet3d", *session.posargs)

@@ -27,6 +27,7 @@ trap 'rm -rf "$work"' EXIT
 echo "building mmcv ${MMCV_VERSION} with CPU ops in $work (this takes ~16 min on 2 cores)" >&2
 start=$(date +%s)
 "$PY" -m venv "$work/venv"
+export PATH="$work/venv/bin:$PATH"   # torch uses ninja (parallel, MAX_JOBS) only if it is on PATH
 "$work/venv/bin/pip" install -q "torch==${TORCH_VERSION}" wheel ninja "numpy<2" packaging \
   addict mmengine==0.10.7 pyyaml yapf opencv-python-headless==4.11.0.86 >&2
 # torch's metadata asks setuptools>=77, but mmcv 2.1.0's setup.py needs setuptools<70 (pkg_resources APIs);

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from mmcv.ops import points_in_boxes_cpu
 from mmdet3d.models.layers.fusion_layers import apply_3d_transformation
 from mmdet3d.structures import LiDARInstance3DBoxes
 
@@ -32,7 +33,7 @@ def _reference(root, pkl, idx):
 def _pf_pixels(out) -> tuple[np.ndarray, np.ndarray, dict]:
     """PointFusion: undo the 3D flow, project with the final lidar2img (before its 2D post-ops)."""
     meta = out['data_samples'].metainfo
-    X = out['inputs']['points'][:, :3].double()
+    X = out['inputs']['points'][:, :3]          # float32, as PointFusion gets them
     X0 = apply_3d_transformation(X, 'LIDAR', meta, reverse=True)
     uv, z = project(meta['lidar2img'], np64(X0))
     return uv, z, meta
@@ -91,8 +92,8 @@ def test_rig_moves_boxes_with_points(kitti_root, kitti_pkl):
     ref = _reference(kitti_root, kitti_pkl, 1)
     b0: LiDARInstance3DBoxes = ref['gt_bboxes_3d']
     b1: LiDARInstance3DBoxes = out['data_samples'].gt_instances_3d.bboxes_3d
-    n0 = b0.points_in_boxes_all(ref['points'].tensor[:, :3]).sum(0)
-    n1 = b1.points_in_boxes_all(out['inputs']['points'][:, :3]).sum(0)
+    n0 = points_in_boxes_cpu(ref['points'].tensor[None, :, :3], b0.tensor[None])[0].sum(0)
+    n1 = points_in_boxes_cpu(out['inputs']['points'][None, :, :3], b1.tensor[None])[0].sum(0)
     assert (n0 > 0).any()
     assert torch.all((n1 - n0).abs() <= torch.clamp(0.1 * n0, min=3)), (n0, n1)
     # lidar2cam unchanged, cam2img @ lidar2cam == lidar2img
@@ -103,7 +104,7 @@ def test_rig_moves_boxes_with_points(kitti_root, kitti_pkl):
     P2, P2n = np64(ref['cam2img'])[:3], np64(meta['cam2img'])[:3]
     t = np.linalg.solve(P2[:, :3], P2[:, 3])
     np.testing.assert_allclose(np.linalg.solve(P2n[:, :3], P2n[:, 3]), t, atol=1e-9)
-    np.testing.assert_allclose(P2n[:, :3], meta['camrot']['K_dst'], atol=1e-9)
+    np.testing.assert_allclose(P2n[:, :3], meta['camrot']['K_dst'], atol=1e-4)  # (calib rotations are float32)
 
 
 def test_camera_only(kitti_root, kitti_pkl, consistency_report):
@@ -113,7 +114,7 @@ def test_camera_only(kitti_root, kitti_pkl, consistency_report):
     _check_alignment(ref, out, consistency_report, "camera-only+GRST+flip frame0")
     # points and boxes did not move (undo the 3D flow: the original points come back)
     meta = out['data_samples'].metainfo
-    X0 = apply_3d_transformation(out['inputs']['points'][:, :3].double(), 'LIDAR', meta, reverse=True)
+    X0 = apply_3d_transformation(out['inputs']['points'][:, :3], 'LIDAR', meta, reverse=True)
     np.testing.assert_allclose(np64(X0), np64(ref['points'].tensor[:, :3]), atol=2e-4)
     assert not np.allclose(meta['lidar2cam'], ref['lidar2cam'])
     assert meta['camrot']['max_corner_error'] == 0.0
