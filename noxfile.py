@@ -27,8 +27,9 @@ TEST_DEPS = ["pytest>=7", "hypothesis>=6", "shapely>=2", "scipy>=1.10", "imageio
 
 
 def _mmcv_wheel(session: nox.Session) -> str:
+    # the build gets its own throw-away venv, made from this session's CPython 3.11
     out = session.run("bash", ".ci/build_mmcv_wheel.sh", silent=True, external=True,
-                      env={"PYTHON": session.virtualenv.interpreter or "python3.11"})
+                      env={"PYTHON": os.path.join(session.bin, "python")})
     whl = (out or "").strip().splitlines()[-1].strip()
     if not whl.endswith(".whl") or not os.path.isfile(whl):
         session.error(f".ci/build_mmcv_wheel.sh did not produce a wheel (got {whl!r})")
