@@ -43,6 +43,7 @@ import numpy as np
 from .. import policy as policies
 from ..geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners
 from ..io import kitti
+from ..io.files import atomic_write
 from ..policy import RandomCameraRotation
 from ..transform import CameraTransform
 from ._data import kitti_root, omni3d_json, open_dataset
@@ -55,22 +56,6 @@ DEFAULT_PRESET = {"kitti": "kitti_mvxnet", "omni3d": "omni3d_sunrgbd"}
 
 
 # -- files --------------------------------------------------------------------------
-
-def write_atomic(path: Path, data: bytes | str) -> None:
-    """Temp file in the same folder, then rename: a crash never leaves a partial file.
-
-    Unlike mkstemp the file gets the usual permissions (0666 & ~umask).
-    """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data.encode() if isinstance(data, str) else data)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
 
 def encode_image(rgb: np.ndarray, ext: str) -> bytes:
     bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
@@ -209,15 +194,15 @@ def kitti_unit(ctx: Context, index: int, key: str, copy: int) -> dict:
                                         o.location, o.rotation_y, o.score)
     stem = stem_of("kitti", key, copy)
     out = ctx.out / "training"
-    write_atomic(out / "image_2" / f"{stem}.png", encode_image(T.warp_image(f.image), ".png"))
-    write_atomic(out / "calib" / f"{stem}.txt", kitti.format_calib(cal))
-    write_atomic(out / "label_2" / f"{stem}.txt", kitti.format_labels(objs))
+    atomic_write(out / "image_2" / f"{stem}.png", encode_image(T.warp_image(f.image), ".png"))
+    atomic_write(out / "calib" / f"{stem}.txt", kitti.format_calib(cal))
+    atomic_write(out / "label_2" / f"{stem}.txt", kitti.format_labels(objs))
     if velo_bytes is not None:
-        write_atomic(out / "velodyne" / f"{stem}.bin", velo_bytes)
+        atomic_write(out / "velodyne" / f"{stem}.bin", velo_bytes)
     if cfg.sidecar:
         side = dict(source=key, copy=copy, transform=_params(params, T), lidar=cfg.lidar,
                     rect_to_new_rect=M.tolist(), objects=full)
-        write_atomic(out / "label_3d" / f"{stem}.json", json.dumps(side, indent=1))
+        atomic_write(out / "label_3d" / f"{stem}.json", json.dumps(side, indent=1))
     return dict(stem=stem, objects=len(real), yaw_refit_err_max=float(err.max()) if len(err) else 0.0,
                 canvas=[T.dst.width, T.dst.height], fired=params.fired, mirrored=params.mirrored)
 
@@ -255,9 +240,9 @@ def omni3d_unit(ctx: Context, index: int, key: str, copy: int) -> dict:
             a["id"] = int(a["id"]) * 1000 + copy
         a["image_id"] = new["id"]
     new["camrot"] = _params(params, T)
-    write_atomic(ctx.out / new_path, encode_image(res.image, p.suffix or ".png"))
+    atomic_write(ctx.out / new_path, encode_image(res.image, p.suffix or ".png"))
     part = dict(image=new, annotations=anns)
-    write_atomic(ctx.out / STATE / "parts" / f"{stem}.json", json.dumps(part))
+    atomic_write(ctx.out / STATE / "parts" / f"{stem}.json", json.dumps(part))
     return dict(stem=stem, objects=len(anns), canvas=[T.dst.width, T.dst.height], fired=params.fired,
                 mirrored=params.mirrored,
                 left=int(sum(1 for a in anns if a.get("in_canvas") is False)))
@@ -280,9 +265,6 @@ def omni3d_finish(cfg: Config, units: list[tuple[int, str, int]]) -> Path:
         info["camrot_augment"] = dict(copies=cfg.copies, seed=cfg.seed, policy=cfg.policy)
     path = Path(cfg.out) / Path(src.path).name
     write_omni3d(out, path)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(path, 0o666 & ~umask)  # write_omni3d's temp file is created 0600
     return path
 
 
@@ -299,7 +281,7 @@ def run_unit(cfg: Config, index: int, key: str, copy: int) -> dict:
     try:
         fn = kitti_unit if cfg.fmt == "kitti" else omni3d_unit
         res = fn(ctx, index, key, copy)
-        write_atomic(marker, json.dumps(res))
+        atomic_write(marker, json.dumps(res))
         res["seconds"] = time.perf_counter() - t0
         return res
     except Exception as e:  # reported and skipped, never fatal
@@ -428,7 +410,7 @@ def augment(cfg: Config, engine: str = "local", workers: int | None = None, limi
         resumed = True
     else:
         resumed = False
-        write_atomic(cfg_path, cfg.to_json())
+        atomic_write(cfg_path, cfg.to_json())
     stale = _clean_temps(out)
     if stale:
         log.info("removed %d temp files of an interrupted run", stale)
@@ -467,7 +449,7 @@ def augment(cfg: Config, engine: str = "local", workers: int | None = None, limi
                                    seconds=wall, images_per_s=len(done_now) / wall if wall > 0 and done_now else 0.0)
     if cfg.fmt == "kitti":
         stems = sorted(stem_of("kitti", k, c) for _, k, c in all_done)
-        write_atomic(out / "ImageSets" / "train.txt", "".join(s + "\n" for s in stems))
+        atomic_write(out / "ImageSets" / "train.txt", "".join(s + "\n" for s in stems))
         errs = [r["yaw_refit_err_max"] for r in done_now if "yaw_refit_err_max" in r]
         if errs:
             summary["yaw_refit_corner_error_m"] = dict(max=max(errs), mean=float(np.mean(errs)))
@@ -476,7 +458,7 @@ def augment(cfg: Config, engine: str = "local", workers: int | None = None, limi
     else:
         log.warning("Omni3D JSON not written: %d of %d units are missing; rerun to resume",
                     len(units) - len(all_done), len(units))
-    write_atomic(state / "summary.json", json.dumps(summary, indent=1))
+    atomic_write(state / "summary.json", json.dumps(summary, indent=1))
     return summary
 
 

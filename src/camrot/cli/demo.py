@@ -27,7 +27,7 @@ from ..geometry.cuboids import cuboid_corners, omni3d_extent
 from ..io import kitti
 from ..transform import CameraTransform, identity, rotation
 from ._data import BUNDLED, NYUDataset, Omni3DDataset, read_rgb
-from .augment import write_atomic
+from ..io.files import atomic_write
 
 log = logging.getLogger("camrot.cli.demo")
 
@@ -290,7 +290,7 @@ def _write_png(path: Path, rgb: np.ndarray) -> Path:
     ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 6])
     if not ok:
         raise RuntimeError(f"PNG encoding failed for {path}")
-    write_atomic(path, buf.tobytes())
+    atomic_write(path, buf.tobytes())
     return path
 
 
@@ -338,7 +338,7 @@ def run(args: argparse.Namespace) -> int:
         meta["files"]["naive_vs_3drot.png"] = {"scene": naive_scene.name, **m}
     else:
         log.warning("naive-vs-3DRot skipped: it needs --boxes or --depth to measure the label error")
-    write_atomic(out / "demo.json", json.dumps(meta, indent=1))
+    atomic_write(out / "demo.json", json.dumps(meta, indent=1))
     for p in written:
         print(f"wrote {p} ({p.stat().st_size / 1024:.0f} KiB)")
     if m is not None:

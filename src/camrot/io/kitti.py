@@ -9,7 +9,6 @@ its optical centre) before any rotation. Label boxes: location = bottom centre, 
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ import numpy as np
 
 from ..geometry.camera import Camera
 from ..geometry.rotations import rot_y
+from .files import atomic_write  # noqa: F401  (re-exported)
 
 PathLike = str | os.PathLike
 
@@ -207,18 +207,3 @@ def load_frame(root: PathLike, index: str, with_points: bool = True) -> KittiFra
 
 def list_frames(root: PathLike) -> list[str]:
     return sorted(p.stem for p in (Path(root) / "image_2").glob("*.png"))
-
-
-def atomic_write(path: PathLike, data: bytes | str) -> None:
-    """Write a file atomically: a temp file in the same folder, then rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data.encode() if isinstance(data, str) else data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
