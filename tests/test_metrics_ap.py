@@ -7,6 +7,8 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from camrot.geometry.cuboids import cuboid_corners
 from camrot.metrics.ap import IOU_THRESHOLDS_3D, accumulate, average_precision, match_image
@@ -172,3 +174,25 @@ def test_console_script_if_wired(camrot_data, tmp_path):
         pytest.skip("the eval subcommand is not wired into the camrot CLI yet")
     assert res.returncode == 0, res.stderr
     assert "mAP0.5" in res.stdout
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 6), st.integers(0, 5))
+def test_properties_order_and_score_transform(seed, n_gt, n_fp):
+    # AP depends on the ranking only: it is invariant to the order of the prediction list and to a
+    # monotone transform of the scores; extra detections ranked below every TP leave a perfect AP at 100.
+    rng = np.random.default_rng(seed)
+    gts = [(int(rng.integers(1, 3)), cube(3.0 * k, 5 + 20 * rng.random())) for k in range(n_gt)]
+    gt = gt_doc(gts)
+    scores = rng.uniform(0.5, 1.0, n_gt)
+    preds = [pred(img, cube(3.0 * k + rng.uniform(-0.3, 0.3), b[0][2] + 0.5), float(s))
+             for k, ((img, b), s) in enumerate(zip(gts, scores))]
+    preds += [pred(int(rng.integers(1, 3)), cube(-20.0 - 3 * k), float(rng.uniform(0, 1))) for k in range(n_fp)]
+    base = evaluate_omni3d(gt, preds)["per_category"]["car"]
+    perm = [preds[i] for i in rng.permutation(len(preds))]
+    moved = [dict(p, score=float(np.exp(3 * p["score"]))) for p in perm]
+    again = evaluate_omni3d(gt, moved)["per_category"]["car"]
+    for k in base:
+        assert again[k] == pytest.approx(base[k], nan_ok=True)
+    exact = [pred(img, b, 1.0) for img, b in gts] + [pred(1, cube(-50.0), 0.5) for _ in range(n_fp)]
+    assert evaluate_omni3d(gt, exact)["overall"]["AP3D"] == pytest.approx(100.0)

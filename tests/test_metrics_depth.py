@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from camrot.metrics.depth import METRIC_NAMES, crop_mask, depth_metrics, eval_mask, evaluate_depth
 
@@ -103,3 +105,18 @@ def test_real_nyu_frame(camrot_data):
     d = gt[valid & (gt * 1.1 < 10.0)]
     m2 = depth_metrics(gt, gt * 1.1, crop="eigen", mask=gt * 1.1 < 10.0)
     assert m2["rmse"] == pytest.approx(0.1 * math.sqrt(np.mean(d ** 2)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.floats(0.1, 5.0))
+def test_property_scale(seed, c):
+    # scaling gt and prediction by c keeps the ratio metrics, scales rmse by c and sq_rel by c
+    rng = np.random.default_rng(seed)
+    gt = rng.uniform(0.5, 1.5, (8, 9))
+    pred = gt * rng.uniform(0.7, 1.4, gt.shape)
+    kw = dict(min_depth=1e-3, max_depth=100.0, clamp=False)
+    m1, m2 = depth_metrics(gt, pred, **kw), depth_metrics(gt * c, pred * c, **kw)
+    for k in ("a1", "a2", "a3", "abs_rel", "rmse_log", "log10", "silog"):
+        assert m2[k] == pytest.approx(m1[k], rel=1e-9, abs=1e-12)
+    assert m2["rmse"] == pytest.approx(c * m1["rmse"], rel=1e-9)
+    assert m2["sq_rel"] == pytest.approx(c * m1["sq_rel"], rel=1e-9)

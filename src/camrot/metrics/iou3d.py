@@ -183,7 +183,7 @@ def _clip_volume(cb: np.ndarray, EB: np.ndarray, band: float = _TOL) -> tuple[np
 
 
 def _pair_volumes(ca: np.ndarray, EA: np.ndarray, cb: np.ndarray, EB: np.ndarray,
-                  chunk: int = 2048) -> np.ndarray:
+                  chunk: int = 512) -> np.ndarray:
     """Intersection volume / vol(A) for aligned pairs (P,) after the affine map to A's frame."""
     P = len(ca)
     res = np.zeros(P)
