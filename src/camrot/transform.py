@@ -64,8 +64,8 @@ class CameraTransform:
             raise TypeError("src and dst must be camrot.Camera instances")
         A.setflags(write=False)
         self.R, self.src, self.dst = A, src, dst
-        self.H = homography(src.K, A, dst.K)
-        self.H_inv = homography(dst.K, np.linalg.inv(A), src.K)
+        self.H = homography(src.K, A, dst.K, src.K_inv)
+        self.H_inv = homography(dst.K, np.linalg.inv(A), src.K, dst.K_inv)
         self.H.setflags(write=False)
         self.H_inv.setflags(write=False)
 

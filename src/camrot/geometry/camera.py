@@ -108,6 +108,11 @@ class Camera:
         K = validate_K(K)
         K.setflags(write=False)
         w, h = _check_size(width, height)
+        fx, s, cx, fy, cy = K[0, 0], K[0, 1], K[0, 2], K[1, 1], K[1, 2]
+        Ki = np.array([[1 / fx, -s / (fx * fy), (s * cy - cx * fy) / (fx * fy)],
+                       [0.0, 1 / fy, -cy / fy], [0.0, 0.0, 1.0]])  # closed form, upper-triangular K
+        Ki.setflags(write=False)
+        object.__setattr__(self, "_K_inv", Ki)
         object.__setattr__(self, "K", K)
         object.__setattr__(self, "width", w)
         object.__setattr__(self, "height", h)
@@ -165,7 +170,8 @@ class Camera:
 
     @property
     def K_inv(self) -> np.ndarray:
-        return np.linalg.inv(self.K)
+        """K^-1 (3, 3), read-only."""
+        return self._K_inv
 
     # -- helpers ------------------------------------------------------------
     def with_K(self, K: Any) -> "Camera":

@@ -9,14 +9,16 @@ from typing import Any
 from .._xp import homogeneous, matvec, namespace
 
 
-def homography(K_src: Any, A: Any, K_dst: Any) -> Any:
+def homography(K_src: Any, A: Any, K_dst: Any, K_src_inv: Any = None) -> Any:
     """Pixel homography ``H = K_dst @ A @ K_src^-1`` (..., 3, 3), source -> destination.
 
     A is the point transform (a rotation, a mirror, or any invertible linear map).
     Not rescaled: ``(H @ [u, v, 1])_z`` is the z of the new ray when the source ray has z = 1.
+    ``K_src_inv`` may be passed when it is already known.
     """
-    xp = namespace(K_src, A, K_dst)
-    return K_dst @ A @ xp.linalg.inv(K_src)
+    if K_src_inv is None:
+        K_src_inv = namespace(K_src, A, K_dst).linalg.inv(K_src)
+    return K_dst @ A @ K_src_inv
 
 
 def apply_homography(H: Any, uv: Any) -> tuple[Any, Any]:
