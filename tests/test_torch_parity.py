@@ -4,9 +4,12 @@ Batches mix mirrors and non-mirrors and carry a different K per sample. The orac
 sample b is the core transform ``camrot.rotation(cam_b, ..., canvas=dst_b)[.then(mirror)]``
 with the destination camera that the batched canvas policy states (K for 'same', the centred
 K for a fixed size), so every number here is compared with an independent code path.
+
+Set ``CAMROT_TEST_DEVICE=cuda`` to run the torch side on a GPU (benchmarks/gpu_check.py does).
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import cv2
@@ -20,6 +23,21 @@ import camrot.torch as ct  # noqa: E402
 from camrot.geometry.canvas import centred_intrinsics  # noqa: E402
 from camrot.io.nyu import load_frame  # noqa: E402
 from camrot.io.omni3d import cuboid_arrays, read_omni3d  # noqa: E402
+
+DEVICE = os.environ.get("CAMROT_TEST_DEVICE", "cpu")
+if DEVICE != "cpu" and not torch.cuda.is_available():
+    pytest.skip(f"CAMROT_TEST_DEVICE={DEVICE} but no GPU", allow_module_level=True)
+
+
+@pytest.fixture(autouse=True)
+def _default_device():
+    with torch.device(DEVICE):  # tensors the tests create live on the device under test
+        yield
+
+
+def tt(a: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(np.ascontiguousarray(a)).to(DEVICE)
+
 
 # per sample: yaw, pitch, roll (degrees), mirror
 ANGLES = [(7.3, -4.1, 5.2, False), (-3.0, 2.5, -8.0, True), (0.0, 0.0, 0.0, True), (9.5, 4.0, -4.5, False)]
@@ -59,7 +77,8 @@ def core_transforms(Ks: list, angles: list, src_hw: tuple, canvas, dst_hw: tuple
     return out
 
 
-def torch_transform(Ks: list, angles: list, src_hw: tuple, canvas, dtype=torch.float64, device="cpu"):
+def torch_transform(Ks: list, angles: list, src_hw: tuple, canvas, dtype=torch.float64, device=None):
+    device = DEVICE if device is None else device
     K = torch.tensor(np.stack(Ks), dtype=dtype, device=device)
     y, p, r = (torch.tensor([a[i] for a in angles], dtype=dtype, device=device) for i in range(3))
     m = torch.tensor([a[3] for a in angles], device=device)
@@ -68,7 +87,7 @@ def torch_transform(Ks: list, angles: list, src_hw: tuple, canvas, dtype=torch.f
 
 def to_bchw(arrs: list) -> torch.Tensor:
     a = np.stack(arrs)
-    return torch.from_numpy(a if a.ndim == 3 else np.ascontiguousarray(a.transpose(0, 3, 1, 2)))
+    return tt(a if a.ndim == 3 else a.transpose(0, 3, 1, 2))
 
 
 def interior(valid: np.ndarray) -> np.ndarray:
@@ -104,19 +123,19 @@ def test_K_H_and_sampling_locations_match_core(nyu, canvas):
     T = torch_transform(nyu["Ks"], nyu["angles"], (h, w), canvas)
     refs = core_transforms(nyu["Ks"], nyu["angles"], (h, w), canvas)
     hd, wd = T.dst_size
-    g = T.grid(torch.float32).double().numpy()  # what grid_sample really samples
+    g = T.grid(torch.float32).double().cpu().numpy()  # what grid_sample really samples
     u = ((g[..., 0] + 1) * w - 1) / 2
     v = ((g[..., 1] + 1) * h - 1) / 2
     uu, vv = np.meshgrid(np.arange(wd, dtype=np.float64), np.arange(hd, dtype=np.float64))
     ramp_u = np.tile(np.arange(w, dtype=np.float32), (h, 1))
     ramp_v = np.tile(np.arange(h, dtype=np.float32)[:, None], (1, w))
-    tu = T.warp_image(torch.from_numpy(ramp_u)[None, None].expand(4, 1, h, w).contiguous())[:, 0].numpy()
-    tv = T.warp_image(torch.from_numpy(ramp_v)[None, None].expand(4, 1, h, w).contiguous())[:, 0].numpy()
+    tu = T.warp_image(tt(ramp_u)[None, None].expand(4, 1, h, w).contiguous())[:, 0].cpu().numpy()
+    tv = T.warp_image(tt(ramp_v)[None, None].expand(4, 1, h, w).contiguous())[:, 0].cpu().numpy()
     for b, Tc in enumerate(refs):
         assert (Tc.dst.width, Tc.dst.height) == (wd, hd)
-        np.testing.assert_allclose(T.K_dst[b].numpy(), Tc.dst.K, atol=1e-9, rtol=0)
-        np.testing.assert_allclose(T.R[b].numpy(), Tc.R, atol=1e-12, rtol=0)
-        np.testing.assert_allclose(T.H[b].numpy(), Tc.H, atol=1e-9, rtol=1e-12)
+        np.testing.assert_allclose(T.K_dst[b].cpu().numpy(), Tc.dst.K, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(T.R[b].cpu().numpy(), Tc.R, atol=1e-12, rtol=0)
+        np.testing.assert_allclose(T.H[b].cpu().numpy(), Tc.H, atol=1e-9, rtol=1e-12)
         assert bool(T.is_mirror[b]) == Tc.is_mirror
         p = np.stack([uu, vv, np.ones_like(uu)], -1) @ Tc.H_inv.T
         ok = Tc.valid_mask()
@@ -136,15 +155,15 @@ def test_uint8_images_match_opencv(nyu, canvas, interpolation):
     refs = core_transforms(nyu["Ks"], nyu["angles"], (h, w), canvas)
     out = T.warp_image(to_bchw(nyu["images"]), interpolation)
     assert out.dtype == torch.uint8 and out.shape[:2] == (4, 3)
-    valid = T.valid_mask().numpy()
+    valid = T.valid_mask().cpu().numpy()
     for b, Tc in enumerate(refs):
         ref = Tc.warp_image(nyu["images"][b], interpolation)
         vm = Tc.valid_mask()
         assert not ((vm ^ valid[b]) & ~edge_band(vm)).any()
-        d = np.abs(out[b].permute(1, 2, 0).numpy().astype(int) - ref.astype(int)).max(-1)
+        d = np.abs(out[b].permute(1, 2, 0).cpu().numpy().astype(int) - ref.astype(int)).max(-1)
         assert d[interior(vm)].max() <= 1
         band = edge_band(valid[b], 1 if interpolation == "bilinear" else 2)  # bicubic taps reach 2 px
-        assert (out[b].numpy()[:, ~valid[b] & ~band] == 0).all()  # fill outside the footprint
+        assert (out[b].cpu().numpy()[:, ~valid[b] & ~band] == 0).all()  # fill outside the footprint
 
 
 @pytest.mark.parametrize("canvas", CANVASES)
@@ -153,24 +172,24 @@ def test_nearest_images_labels_and_depth_match_where_the_same_pixel_is_picked(ny
     T = torch_transform(nyu["Ks"], nyu["angles"], (h, w), canvas)
     refs = core_transforms(nyu["Ks"], nyu["angles"], (h, w), canvas)
     idx32 = np.arange(h * w, dtype=np.float32).reshape(h, w)  # the float32 nearest path (depth, masks)
-    t_idx = T.warp_image(torch.from_numpy(idx32)[None, None].expand(4, 1, h, w).contiguous(), "nearest")[:, 0]
-    t_idx8 = T.warp_image(torch.from_numpy(index_rgb(h, w)).permute(2, 0, 1)[None].expand(4, 3, h, w).contiguous(),
+    t_idx = T.warp_image(tt(idx32)[None, None].expand(4, 1, h, w).contiguous(), "nearest")[:, 0]
+    t_idx8 = T.warp_image(tt(index_rgb(h, w)).permute(2, 0, 1)[None].expand(4, 3, h, w).contiguous(),
                           "nearest")
-    depth = T.warp_depth(to_bchw(nyu["depths"])).numpy()
-    img = T.warp_image(to_bchw(nyu["images"]), "nearest").permute(0, 2, 3, 1).numpy()
+    depth = T.warp_depth(to_bchw(nyu["depths"])).cpu().numpy()
+    img = T.warp_image(to_bchw(nyu["images"]), "nearest").permute(0, 2, 3, 1).cpu().numpy()
     seg = (to_bchw(nyu["depths"]) * 10).to(torch.int64)  # wide integer labels (gather path)
-    t_seg = T.warp_segmentation(seg, fill=-1).numpy()
+    t_seg = T.warp_segmentation(seg, fill=-1).cpu().numpy()
     for b, Tc in enumerate(refs):
         vm = Tc.valid_mask()
-        same = (Tc.warp_image(idx32, "nearest") == t_idx[b].numpy()) & vm
+        same = (Tc.warp_image(idx32, "nearest") == t_idx[b].cpu().numpy()) & vm
         assert same.sum() >= 0.999 * vm.sum()
         ref_d = Tc.warp_depth(nyu["depths"][b])
         np.testing.assert_array_equal(depth[b][same], ref_d[same])  # exactly the core's z' = z / w
-        assert (depth[b][~T.valid_mask()[b].numpy()] == 0).all()
-        np.testing.assert_array_equal(t_seg[b][same], Tc.warp_segmentation(seg[b].numpy(), fill=-1)[same])
+        assert (depth[b][~T.valid_mask()[b].cpu().numpy()] == 0).all()
+        np.testing.assert_array_equal(t_seg[b][same], Tc.warp_segmentation(seg[b].cpu().numpy(), fill=-1)[same])
         # uint8 images go through OpenCV's 8U nearest path: compare where it picks the same pixel
         same8 = (decode_rgb(Tc.warp_image(index_rgb(h, w), "nearest"))
-                 == decode_rgb(t_idx8[b].permute(1, 2, 0).numpy())) & vm
+                 == decode_rgb(t_idx8[b].permute(1, 2, 0).cpu().numpy())) & vm
         assert same8.sum() >= 0.999 * vm.sum()
         np.testing.assert_array_equal(img[b][same8], Tc.warp_image(nyu["images"][b], "nearest")[same8])
 
@@ -189,16 +208,16 @@ def test_dense_targets_match_core(nyu):
     mask = [(d > 2.0) for d in nyu["depths"]]
     disp = [np.where(d > 0, 1 / np.maximum(d, 1e-6), 0).astype(np.float32) for d in nyu["depths"]]
     out = {
-        "pointmap": T.warp_pointmap(to_bchw(pm)).permute(0, 2, 3, 1).numpy(),
-        "normals": T.warp_normals(to_bchw(normals)).permute(0, 2, 3, 1).numpy(),
-        "nocs": T.warp_nocs(to_bchw(nocs)).permute(0, 2, 3, 1).numpy(),
-        "mask": T.warp_mask(torch.from_numpy(np.stack(mask))).numpy(),
-        "range": T.warp_range(to_bchw(nyu["depths"])).numpy(),
-        "disparity": T.warp_disparity(to_bchw(disp)).numpy(),
+        "pointmap": T.warp_pointmap(to_bchw(pm)).permute(0, 2, 3, 1).cpu().numpy(),
+        "normals": T.warp_normals(to_bchw(normals)).permute(0, 2, 3, 1).cpu().numpy(),
+        "nocs": T.warp_nocs(to_bchw(nocs)).permute(0, 2, 3, 1).cpu().numpy(),
+        "mask": T.warp_mask(tt(np.stack(mask))).cpu().numpy(),
+        "range": T.warp_range(to_bchw(nyu["depths"])).cpu().numpy(),
+        "disparity": T.warp_disparity(to_bchw(disp)).cpu().numpy(),
     }
     assert out["mask"].dtype == np.bool_
     idx = np.arange(h * w, dtype=np.float32).reshape(h, w)
-    t_idx = T.warp_image(torch.from_numpy(idx)[None, None].expand(4, 1, h, w).contiguous(), "nearest")[:, 0].numpy()
+    t_idx = T.warp_image(tt(idx)[None, None].expand(4, 1, h, w).contiguous(), "nearest")[:, 0].cpu().numpy()
     for b, Tc in enumerate(refs):
         ref = {"pointmap": Tc.warp_pointmap(pm[b]), "normals": Tc.warp_normals(normals[b]),
                "nocs": Tc.warp_nocs(nocs[b]), "mask": Tc.warp_mask(mask[b]), "range": Tc.warp_range(nyu["depths"][b]),
@@ -266,23 +285,23 @@ def test_labels_match_core(camrot_data, dtype, tol, canvas):
     for b, Tc in enumerate(refs):
         k = counts[b]
         Rr, cr, sr = Tc.apply_cuboids(cub["R"][:k], cub["center"][:k], cub["extent"][:k])
-        np.testing.assert_allclose(R2[b, :k].numpy(), Rr, **kw)
-        np.testing.assert_allclose(c2[b, :k].numpy(), cr, **kw)
-        np.testing.assert_allclose(s2[b, :k].numpy(), sr, **kw)
-        np.testing.assert_allclose(corners2[b, :k].numpy(), Tc.apply_corners(cub["corners"][:k]), **kw)
-        np.testing.assert_array_equal(R2[b, k:].numpy(), t(cub["R"])[b, k:].numpy())  # padding untouched
-        assert np.all(np.linalg.det(R2[b, :k].double().numpy()) > 0)  # chirality-safe under the mirror
-        np.testing.assert_allclose(X2[b].numpy(), Tc.apply_points(pts), **kw)
+        np.testing.assert_allclose(R2[b, :k].cpu().numpy(), Rr, **kw)
+        np.testing.assert_allclose(c2[b, :k].cpu().numpy(), cr, **kw)
+        np.testing.assert_allclose(s2[b, :k].cpu().numpy(), sr, **kw)
+        np.testing.assert_allclose(corners2[b, :k].cpu().numpy(), Tc.apply_corners(cub["corners"][:k]), **kw)
+        np.testing.assert_array_equal(R2[b, k:].cpu().numpy(), t(cub["R"])[b, k:].cpu().numpy())  # padding untouched
+        assert np.all(np.linalg.det(R2[b, :k].double().cpu().numpy()) > 0)  # chirality-safe under the mirror
+        np.testing.assert_allclose(X2[b].cpu().numpy(), Tc.apply_points(pts), **kw)
         uvr, visr = Tc.apply_pixels(uv)
-        np.testing.assert_allclose(uv2[b].numpy(), uvr, rtol=tol, atol=tol * max(w, h))
-        assert (vis[b].numpy() == visr).mean() > 0.999  # float32 may flip a point exactly on the canvas edge
+        np.testing.assert_allclose(uv2[b].cpu().numpy(), uvr, rtol=tol, atol=tol * max(w, h))
+        assert (vis[b].cpu().numpy() == visr).mean() > 0.999  # float32 may flip a point exactly on the canvas edge
         if dtype == torch.float64:
-            np.testing.assert_array_equal(vis[b].numpy(), visr)
-        np.testing.assert_allclose(g2[b].numpy(), Tc.apply_gravity([0.0, 1.0, 0.0]), **kw)
+            np.testing.assert_array_equal(vis[b].cpu().numpy(), visr)
+        np.testing.assert_allclose(g2[b].cpu().numpy(), Tc.apply_gravity([0.0, 1.0, 0.0]), **kw)
         Rr2, tr2 = Tc.apply_extrinsics(Rw, tw)
-        np.testing.assert_allclose(E2[b, :3, :3].numpy(), Rr2, **kw)
-        np.testing.assert_allclose(E2[b, :3, 3].numpy(), tr2, **kw)
-        np.testing.assert_allclose(T.K_dst[b].numpy(), Tc.dst.K, rtol=tol, atol=tol)
+        np.testing.assert_allclose(E2[b, :3, :3].cpu().numpy(), Rr2, **kw)
+        np.testing.assert_allclose(E2[b, :3, 3].cpu().numpy(), tr2, **kw)
+        np.testing.assert_allclose(T.K_dst[b].cpu().numpy(), Tc.dst.K, rtol=tol, atol=tol)
 
 
 def test_rays_behind_the_source_camera_are_never_sampled(nyu):
@@ -294,16 +313,16 @@ def test_rays_behind_the_source_camera_are_never_sampled(nyu):
     T = torch_transform(Ks, angles, (h, w), canvas)
     refs = core_transforms(Ks, angles, (h, w), canvas)
     img = T.warp_image(to_bchw(nyu["images"][:2]), fill=7)
-    depth = T.warp_depth(to_bchw(nyu["depths"][:2])).numpy()
+    depth = T.warp_depth(to_bchw(nyu["depths"][:2])).cpu().numpy()
     for b, Tc in enumerate(refs):
         hd, wd = T.dst_size
         a, bb, c = Tc.H_inv[2]
         wmap = a * np.arange(wd)[None] + bb * np.arange(hd)[:, None] + c
         behind = wmap <= 0
         assert behind.any()
-        vm = T.valid_mask()[b].numpy()
+        vm = T.valid_mask()[b].cpu().numpy()
         assert not vm[behind].any()
-        assert (img[b].numpy()[:, behind] == 7).all()
+        assert (img[b].cpu().numpy()[:, behind] == 7).all()
         assert (depth[b][behind] == 0).all() and np.isfinite(depth[b]).all()
         np.testing.assert_array_equal(vm, Tc.valid_mask())
 
@@ -342,7 +361,7 @@ def test_fill_blends_like_opencv_constant_border(nyu):
     T = torch_transform(nyu["Ks"], nyu["angles"], (h, w), (500, 700))
     refs = core_transforms(nyu["Ks"], nyu["angles"], (h, w), (500, 700))
     x = to_bchw(nyu["images"]).float()
-    out = T.warp_image(x, fill=100.0).permute(0, 2, 3, 1).numpy()
+    out = T.warp_image(x, fill=100.0).permute(0, 2, 3, 1).cpu().numpy()
     for b, Tc in enumerate(refs):
         ref = Tc.warp_image(nyu["images"][b].astype(np.float32), fill=100.0)
         assert np.abs(out[b] - ref).max() < 0.05  # border blend included (float32 weights near the edge)
@@ -356,7 +375,7 @@ def test_identity_and_pure_mirror_are_exact(nyu):
     Tm = ct.rotation(K, (h, w), mirror=True)
     assert torch.equal(Tm.warp_image(img), torch.flip(img, [-1]))
     assert torch.equal(Tm.warp_depth(to_bchw(nyu["depths"][:2])), torch.flip(to_bchw(nyu["depths"][:2]), [-1]))
-    np.testing.assert_allclose(Tm.K_dst[0].numpy(), camrot.mirror(camrot.Camera(nyu["Ks"][0], w, h)).dst.K)
+    np.testing.assert_allclose(Tm.K_dst[0].cpu().numpy(), camrot.mirror(camrot.Camera(nyu["Ks"][0], w, h)).dst.K)
 
 
 def test_inverse_and_then(nyu):
@@ -371,7 +390,7 @@ def test_inverse_and_then(nyu):
     torch.testing.assert_close(I.K_dst, I.K_src, atol=1e-9, rtol=0)
     core = T[1]
     assert isinstance(core, camrot.CameraTransform) and core.is_mirror
-    np.testing.assert_allclose(core.H, T.H[1].numpy())
+    np.testing.assert_allclose(core.H, T.H[1].cpu().numpy())
 
 
 def test_bad_inputs_are_refused(nyu):

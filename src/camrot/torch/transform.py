@@ -237,10 +237,37 @@ class BatchedCameraTransform:
             raise ValueError(f"{name} is on {x4.device} but the transform is on {self.device}")
         return x4, squeeze
 
+    def _exact_copies(self) -> list[tuple[int, tuple[int, ...]]]:
+        """Samples whose warp is an exact pixel identity or flip on an unchanged canvas: (b, flip dims).
+
+        Like the core's fast path, those samples are copied (flipped) instead of resampled, so a
+        rotation that did not fire returns its input bit for bit. Decided on the host, so only for
+        CPU tensors (elsewhere they are resampled at exact pixel centres: float error ~1e-6).
+        """
+        if "exact" not in self._cache:
+            found: list[tuple[int, tuple[int, ...]]] = []
+            if self.device.type == "cpu" and self.dst_size == self.src_size:
+                h, w = self.src_size
+                flips = {(): np.eye(3), (-1,): np.array([[-1.0, 0, w - 1], [0, 1, 0], [0, 0, 1]]),
+                         (-2,): np.array([[1.0, 0, 0], [0, -1, h - 1], [0, 0, 1]]),
+                         (-2, -1): np.array([[-1.0, 0, w - 1], [0, -1, h - 1], [0, 0, 1]])}
+                Hs = self.H.detach().double().numpy()
+                for b in range(self.batch_size):
+                    for dims, M in flips.items():
+                        if np.allclose(Hs[b], M, atol=1e-9, rtol=0):
+                            found.append((b, dims))
+                            break
+            self._cache["exact"] = found
+        return self._cache["exact"]
+
     def _grid_sample(self, x: torch.Tensor, mode: str) -> torch.Tensor:
         """grid_sample of a floating (B, C, H, W) map, in float32 (float64 stays float64)."""
         dt = torch.float64 if x.dtype == torch.float64 else torch.float32
-        return F.grid_sample(x.to(dt), self.grid(dt), mode=mode, padding_mode="zeros", align_corners=False)
+        xs = x.to(dt)
+        out = F.grid_sample(xs, self.grid(dt), mode=mode, padding_mode="zeros", align_corners=False)
+        for b, dims in self._exact_copies():
+            out[b] = xs[b].flip(dims) if dims else xs[b]
+        return out
 
     def _nearest_index(self) -> torch.Tensor:
         """(B, H'*W') int64 flat index of the nearest source pixel (grid_sample's rounding), -1 outside."""
