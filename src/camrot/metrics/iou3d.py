@@ -53,6 +53,32 @@ _PLANES = [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0)]
 _FACE_NORMAL_SIGNS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
 
 
+def _edge_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Edges indexed by their two faces (f < g) at ``g (g - 1) / 2 + f``, so the edges among faces
+    0..n-1 are a prefix. Returns first (66,), second (66,) face of each index, and the box's 12
+    edges as (index, start signs (3,), end signs (3,)) oriented counter-clockwise for the first face."""
+    first = np.array([f for g in range(12) for f in range(g)])
+    second = np.array([g for g in range(12) for f in range(g)])
+    rows = []
+    for f, loop in enumerate(_FACE_LOOPS):
+        axis_f = int(np.flatnonzero(_FACE_NORMAL_SIGNS[f])[0])
+        for v in range(4):
+            s0, s1 = loop[v], loop[(v + 1) % 4]
+            c = [j for j in range(3) if j != axis_f and s0[j] == s1[j]][0]   # fixed coordinate -> neighbour
+            g = 2 * c + (0 if s0[c] > 0 else 1)
+            if f < g:
+                rows.append((g * (g - 1) // 2 + f, s0, s1))
+    rows.sort(key=lambda r: r[0])
+    idx = np.array([r[0] for r in rows])
+    signs = np.stack([np.stack([r[1], r[2]]) for r in rows])             # (12, 2, 3)
+    return first, second, np.concatenate([idx[:, None, None].repeat(3, 2), signs], axis=1)
+
+
+_EDGE_FIRST, _EDGE_SECOND, _BOX_EDGES = _edge_tables()
+_BOX_EDGE_IDX = _BOX_EDGES[:, 0, 0].astype(int)          # (12,) slots of the box's edges
+_BOX_EDGE_SIGNS = _BOX_EDGES[:, 1:, :]                     # (12, 2 ends, 3 signs)
+
+
 def fit_boxes(corners: Any, name: str = "corners") -> tuple[np.ndarray, np.ndarray]:
     """Fit parallelepipeds to (N, 8, 3) corners in Omni3D order.
 
@@ -103,11 +129,15 @@ def box_volume(corners: Any) -> np.ndarray:
 def _clip_volume(cb: np.ndarray, EB: np.ndarray, band: float = _TOL) -> tuple[np.ndarray, np.ndarray]:
     """Volume of (unit cube [-1/2,1/2]^3) ∩ B for parallelepipeds B = (cb (P,3), EB (P,3,3)).
 
+    B is kept as its edges, each stored once at the index of its two faces (f < g) and oriented
+    counter-clockwise for f (for g it is the reverse). Clipping by a plane clips every edge; each
+    face that crosses the plane gets a closing edge exit -> entry, shared with the new cap face.
     A vertex within ``band`` of a plane counts as inside and, if it ends a crossing edge, as lying on
     the plane, so every new vertex is a convex combination of its edge's ends (no extrapolation for
-    edges nearly parallel to the plane). Returns (volume (P,), ok (P,)): ``ok`` is False where some
-    face crossed a plane more than once (rounding in a near-degenerate configuration); those pairs
-    are recomputed by the caller with another band.
+    edges nearly parallel to the plane), computed symmetrically in the two ends. Volume by the
+    divergence theorem: V = 1/6 sum_e (q_f - q_g) . (a_e x b_e), q a point on each face's plane.
+    Returns (volume (P,), ok (P,)): ``ok`` is False where some face crossed a plane more than once
+    (rounding in a near-degenerate configuration); the caller recomputes those with another band.
     """
     P = len(cb)
     if P == 0:
@@ -117,68 +147,70 @@ def _clip_volume(cb: np.ndarray, EB: np.ndarray, band: float = _TOL) -> tuple[np
     need = np.stack([(cb[:, i] * sg + half_ext[:, i]) > 0.5 + band for i, sg in _PLANES], axis=1)  # (P, 6)
     ok = np.ones(P, dtype=bool)
 
-    # B as faces of unordered directed edges, coordinate-major: Ea/Eb (3, P, 12 faces, 12 slots)
-    verts = cb[:, None, None, :] + 0.5 * np.einsum("pij,fkj->pfki", EB, _FACE_LOOPS_ARR)  # (P,6,4,3)
+    # edges, coordinate-major: Ea/Eb (3, P, 66) start/end points; unused edges sit at the origin
+    ends = cb[:, None, None, :] + 0.5 * np.einsum("pij,ekj->peki", EB, _BOX_EDGE_SIGNS)   # (P, 12, 2, 3)
     flip = np.linalg.det(EB) < 0                         # mirrored corner order: reverse orientation
-    nxt = np.roll(verts, -1, axis=2)
-    start = np.where(flip[:, None, None, None], nxt, verts)
-    stop = np.where(flip[:, None, None, None], verts, nxt)
-    Ea = np.zeros((3, P, 12, 12))
-    Eb = np.zeros((3, P, 12, 12))
-    Ea[:, :, :6, :4] = np.moveaxis(start, -1, 0)
-    Eb[:, :, :6, :4] = np.moveaxis(stop, -1, 0)
+    start = np.where(flip[:, None, None], ends[:, :, 1], ends[:, :, 0])
+    stop = np.where(flip[:, None, None], ends[:, :, 0], ends[:, :, 1])
+    Ea = np.zeros((3, P, 66))
+    Eb = np.zeros((3, P, 66))
+    Ea[:, :, _BOX_EDGE_IDX] = np.moveaxis(start, -1, 0)
+    Eb[:, :, _BOX_EDGE_IDX] = np.moveaxis(stop, -1, 0)
     Q = np.zeros((3, P, 12))                             # a point on each face's plane
     Q[:, :, :6] = np.moveaxis(cb[:, None, :] + 0.5 * np.einsum("pij,fj->pfi", EB, _FACE_NORMAL_SIGNS), -1, 0)
 
-    n = 6
+    n = 6                                                # faces so far
     for k, (i, sg) in enumerate(_PLANES):                # the same plane for every pair: no gathers
         if not need[:, k].any():
             continue
-        a = Ea[:, :, :n, :n]                             # views
-        b = Eb[:, :, :n, :n]
+        m = n * (n - 1) // 2                             # edges among faces 0..n-1
+        a = Ea[:, :, :m]                                 # views
+        b = Eb[:, :, :m]
         da = a[i] * sg
         da -= 0.5                                        # signed distance, > 0 outside
         db = b[i] * sg
         db -= 0.5
         ina = da <= band
         inb = db <= band
-        exit_m = ina > inb                               # a in, b out
-        entry_m = inb > ina                              # a out, b in
-        n_exit = exit_m.sum(axis=2)
-        ok &= ((n_exit <= 1) & (n_exit == entry_m.sum(axis=2))).all(axis=1)
-        # the few crossing edges (at most 2 per face): new vertex X, symmetric in (a, b) so that
-        # the two faces sharing an edge compute the same bits; an "in" end counts as on the plane
-        # (distance min(d, 0)), so X is a convex combination of a and b
-        xe = np.zeros((3, P, n))
+        exit_m = ina > inb                               # a in, b out: the first face exits, the second enters
+        entry_m = inb > ina                              # a out, b in: the first face enters, the second exits
+        F1 = np.eye(n)[_EDGE_FIRST[:m]]                  # (m, n) incidence
+        F2 = np.eye(n)[_EDGE_SECOND[:m]]
+        ef, nf = exit_m.astype(np.float64), entry_m.astype(np.float64)
+        n_exit = ef @ F1 + nf @ F2                       # (P, n) exits per face
+        n_entry = nf @ F1 + ef @ F2
+        ok &= ((n_exit <= 1) & (n_exit == n_entry)).all(axis=1)
+        xe = np.zeros((3, P, n))                         # exit / entry point of each face
         ye = np.zeros((3, P, n))
-        pp, ff, ss = np.nonzero(exit_m)                  # a in, b out: b <- X, exit point
-        d0 = np.minimum(da[pp, ff, ss], 0.0)
-        d1 = db[pp, ff, ss]
-        X = (d1 * a[:, pp, ff, ss] - d0 * b[:, pp, ff, ss]) / (d1 - d0)
-        xe[:, pp, ff] = X
-        b[:, pp, ff, ss] = X
-        pp, ff, ss = np.nonzero(entry_m)                 # a out, b in: a <- X, entry point
-        d0 = da[pp, ff, ss]
-        d1 = np.minimum(db[pp, ff, ss], 0.0)
-        X = (d1 * a[:, pp, ff, ss] - d0 * b[:, pp, ff, ss]) / (d1 - d0)
-        ye[:, pp, ff] = X
-        a[:, pp, ff, ss] = X
+        pp, ee = np.nonzero(exit_m)
+        d0 = np.minimum(da[pp, ee], 0.0)
+        d1 = db[pp, ee]
+        X = (d1 * a[:, pp, ee] - d0 * b[:, pp, ee]) / (d1 - d0)
+        b[:, pp, ee] = X
+        xe[:, pp, _EDGE_FIRST[ee]] = X
+        ye[:, pp, _EDGE_SECOND[ee]] = X
+        pp, ee = np.nonzero(entry_m)
+        d0 = da[pp, ee]
+        d1 = np.minimum(db[pp, ee], 0.0)
+        X = (d1 * a[:, pp, ee] - d0 * b[:, pp, ee]) / (d1 - d0)
+        a[:, pp, ee] = X
+        ye[:, pp, _EDGE_FIRST[ee]] = X
+        xe[:, pp, _EDGE_SECOND[ee]] = X
         both_out = ~(ina | inb)
         np.copyto(a, 0.0, where=both_out[None])          # edges wholly outside collapse to the origin
         np.copyto(b, 0.0, where=both_out[None])
-        Ea[:, :, :n, n] = xe                             # closing segment exit -> entry
-        Eb[:, :, :n, n] = ye
-        Ea[:, :, n, :n] = ye                             # the cap: reversed closing segments
-        Eb[:, :, n, :n] = xe
+        Ea[:, :, m:m + n] = xe                           # new edges (f, cap n): exit -> entry for f
+        Eb[:, :, m:m + n] = ye
         Q[i, :, n] = 0.5 * sg
         n += 1
 
-    def dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return np.einsum("pfs,pfs->pf", u, v)
-    Sx = dot(Ea[1], Eb[2]) - dot(Ea[2], Eb[1])
-    Sy = dot(Ea[2], Eb[0]) - dot(Ea[0], Eb[2])
-    Sz = dot(Ea[0], Eb[1]) - dot(Ea[1], Eb[0])
-    vol = (Q[0] * Sx + Q[1] * Sy + Q[2] * Sz).sum(axis=1) / 6.0
+    m = n * (n - 1) // 2
+    Qd = Q[:, :, _EDGE_FIRST[:m]] - Q[:, :, _EDGE_SECOND[:m]]     # (3, P, m)
+    a, b = Ea[:, :, :m], Eb[:, :, :m]
+    cx = a[1] * b[2] - a[2] * b[1]
+    cy = a[2] * b[0] - a[0] * b[2]
+    cz = a[0] * b[1] - a[1] * b[0]
+    vol = (Qd[0] * cx + Qd[1] * cy + Qd[2] * cz).sum(axis=1) / 6.0
     return np.maximum(vol, 0.0), ok
 
 
