@@ -8,7 +8,8 @@ Workloads (Omni3D corner order, random full 3D rotations, sizes 0.3-2.5 m):
       (target >= 50k pairs/s);
   (b) dense: every pair overlaps (centres within 0.25 m, sizes 1-2 m) (target >= 10k pairs/s).
 The brute-force reference (vertex enumeration of the 12 half-spaces, one pair at a time) is timed
-on a random subset of pairs and its pairs/s extrapolated; the two results are also compared there.
+on a random subset of pairs, interleaved with the iou3d runs, and its pairs/s extrapolated; the
+two results are also compared there.
 """
 from __future__ import annotations
 
@@ -56,16 +57,24 @@ def best_time(fn, repeat: int) -> float:
 
 def run(name: str, A: np.ndarray, B: np.ndarray, target: float, n_ref: int, repeat: int,
         rng: np.random.Generator) -> bool:
+    """Interleave timings of iou3d (all pairs) and of the brute force (a slice of random pairs per
+    round) so that both see the same machine load; report the best round of each."""
     pairs = len(A) * len(B)
-    t = best_time(lambda: iou3d(A, B), repeat)
-    iou = iou3d(A, B)
-    fast = pairs / t
+    iou = iou3d(A, B)                                     # warm-up, and the values to compare
     ii = rng.integers(0, len(A), n_ref)
     jj = rng.integers(0, len(B), n_ref)
-    t0 = time.perf_counter()
-    ref = np.array([iou3d_bruteforce(A[i:i + 1], B[j:j + 1])[0, 0] for i, j in zip(ii, jj)])
-    t_ref = time.perf_counter() - t0
-    slow = n_ref / t_ref
+    ref = np.empty(n_ref)
+    per = max(1, n_ref // repeat)
+    t_fast, t_slow = [], []
+    for r in range(repeat):
+        t = time.perf_counter()
+        iou3d(A, B)
+        t_fast.append((time.perf_counter() - t) / pairs)
+        sl = slice(r * per, n_ref if r == repeat - 1 else (r + 1) * per)
+        t = time.perf_counter()
+        ref[sl] = [iou3d_bruteforce(A[i:i + 1], B[j:j + 1])[0, 0] for i, j in zip(ii[sl], jj[sl])]
+        t_slow.append((time.perf_counter() - t) / len(ref[sl]))
+    fast, slow = 1.0 / min(t_fast), 1.0 / min(t_slow)
     err = np.abs(ref - iou[ii, jj]).max()
     ok = fast >= target
     print(f"{name:10s} pairs={pairs:6d} overlapping={np.mean(iou > 0):6.1%}  "
@@ -79,8 +88,8 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
     args = ap.parse_args()
     rng = np.random.default_rng(0)
-    repeat = 1 if args.quick else 3
-    n_ref = 100 if args.quick else 400
+    repeat = 2 if args.quick else 5
+    n_ref = 100 if args.quick else 500
     A = boxes(rng, 200, 10.0, (0.3, 2.5))
     B = boxes(rng, 200, 10.0, (0.3, 2.5))
     ok = run("realistic", A, B, 50_000, n_ref, repeat, rng)
