@@ -32,7 +32,7 @@ def gt_doc(boxes, cats=None, extra=None):
         if extra and i in extra:
             a.update(extra[i])
         anns.append(a)
-    images = sorted({img for img, _ in boxes})
+    images = sorted({1, 2} | {img for img, _ in boxes})
     return {"images": [{"id": i} for i in images], "categories": [{"id": 1, "name": "car"}, {"id": 2, "name": "chair"}],
             "annotations": anns}
 
@@ -112,9 +112,15 @@ def test_ignored_gt_and_depth_bins():
     r = evaluate_omni3d(gt, [pred(1, cube(3), 0.95), pred(1, cube(0), 0.9)])
     assert r["per_category"]["car"]["AP3D"] == pytest.approx(100.0)
     assert r["overall"]["gt_count"] == 1
-    # behind_camera / valid3D=False also ignore
-    gt = gt_doc([(1, cube(0)), (1, cube(3))], extra={1: {"valid3D": False}})
+    # behind_camera also ignores
+    gt = gt_doc([(1, cube(0)), (1, cube(3))], extra={1: {"behind_camera": True}})
     assert evaluate_omni3d(gt, [pred(1, cube(3), 0.95), pred(1, cube(0), 0.9)])["overall"]["AP3D"] == pytest.approx(100)
+    # valid3D=False: no 3D box (Omni3D writes -1 corners): left out, so a detection there is a FP
+    gt = gt_doc([(1, cube(0)), (1, [[-1.0] * 3] * 8)], extra={1: {"valid3D": False}})
+    r = evaluate_omni3d(gt, [pred(1, cube(3), 0.95), pred(1, cube(0), 0.9)])
+    assert r["overall"]["gt_count"] == 1 and r["overall"]["AP3D"] == pytest.approx(50.0)
+    with pytest.raises(ValueError, match="image_ids"):
+        evaluate_omni3d(gt, [pred(7, cube(0), 0.9)])
     # near bin: a far gt is ignored there; an unmatched detection outside the bin is ignored too
     gt = gt_doc([(1, cube(0, 5)), (1, cube(0, 50))])
     preds = [pred(1, cube(5, 60), 0.99), pred(1, cube(0, 5), 0.9), pred(1, cube(0, 50), 0.8)]

@@ -4,9 +4,10 @@ Inputs
 - GT: an Omni3D JSON dict (``images``, ``annotations``, optional ``categories``). Each annotation
   needs ``image_id``, a category (``category_id`` with ``categories``, or ``category_name``) and a
   box: ``bbox3D_cam`` (8x3 corners, Omni3D order) or ``center_cam`` + ``dimensions`` [W, H, L] +
-  ``R_cam``. A gt is *ignored* (can absorb a detection, does not count) when ``ignore3D`` or
-  ``ignore`` is true, ``valid3D`` is false, or ``behind_camera`` is true. Its depth is
-  ``depth`` if given, else ``center_cam[2]`` (else the corner mean's z).
+  ``R_cam``. Annotations with ``valid3D`` false have no 3D box (Omni3D stores -1 corners) and
+  take no part. A gt is *ignored* (can absorb a detection, does not count) when ``ignore3D`` or
+  ``ignore`` or ``behind_camera`` is true. Its depth is ``depth`` if given, else ``center_cam[2]``.
+  Predictions for image ids that the GT's ``images`` do not list are an error.
 - Predictions: a list of dicts with ``image_id``, ``category_id`` or ``category_name``, ``score``
   and a box: ``bbox3D`` / ``bbox3D_cam`` corners, or ``center_cam`` + ``dimensions`` + ``pose`` /
   ``R_cam`` (Cube R-CNN's output keys). Depth as for gts.
@@ -117,7 +118,13 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
     bins = dict(DEPTH_BINS if depth_bins is None else depth_bins)
     id2name, names = _category_maps(gt, preds)
 
-    anns = list(gt.get("annotations", []))
+    # annotations without a valid 3D box (Omni3D stores -1 corners for them) take no part in 3D evaluation
+    anns = [a for a in gt.get("annotations", []) if a.get("valid3D", True) is not False]
+    image_ids = {im["id"] for im in gt.get("images", [])}
+    if image_ids:
+        unknown = sorted({p["image_id"] for p in preds} - image_ids, key=str)
+        if unknown:
+            raise ValueError(f"predictions refer to image_ids not in the GT: {unknown[:10]}")
     gboxes = _boxes(anns, ("bbox3D_cam", "bbox3D"), ("R_cam", "pose"))
     pboxes = _boxes(preds, ("bbox3D", "bbox3D_cam"), ("pose", "R_cam"))
     for i, p in enumerate(preds):
@@ -131,8 +138,7 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
         groups[(p["image_id"], _cat(p, id2name))][0].append(i)
 
     def gt_ignored(a: dict[str, Any]) -> bool:
-        return bool(a.get("ignore3D", False) or a.get("ignore", False) or (a.get("valid3D", True) is False)
-                    or a.get("behind_camera", False))
+        return bool(a.get("ignore3D", False) or a.get("ignore", False) or a.get("behind_camera", False))
 
     # all (prediction, gt) pairs of all groups in one vectorised call
     pc = np.stack([b["corners"] for b in pboxes]) if pboxes else np.zeros((0, 8, 3))
