@@ -359,3 +359,18 @@ def test_pytorch3d_issue_boxes():
     d = np.array([0.2, 0.05, 0.0])
     assert iou3d(c64, c64 + d)[0, 0] == pytest.approx(iou3d(local, local + d)[0, 0], abs=1e-9)
     assert iou3d(c64, c64 + d)[0, 0] == pytest.approx(scipy_iou(local[0], local[0] + d), abs=1e-7)
+
+
+def test_thin_and_elongated_boxes_yaw_only():
+    # thickness 1e-4 m next to 10 m lengths (aspect 1e5): still exact against shapely
+    rng = np.random.default_rng(11)
+    n = 12
+    ext = np.c_[rng.uniform(5, 10, n), rng.uniform(1e-4, 1e-3, n), rng.uniform(0.01, 0.1, n)]
+    A = boxes([rot_y(a) for a in rng.uniform(-0.3, 0.3, n)], np.c_[rng.uniform(-0.5, 0.5, n), rng.uniform(-2e-4, 2e-4, n),
+              rng.uniform(-0.05, 0.05, n)], ext)
+    B = boxes([rot_y(a) for a in rng.uniform(-0.3, 0.3, n)], np.c_[rng.uniform(-0.5, 0.5, n), rng.uniform(-2e-4, 2e-4, n),
+              rng.uniform(-0.05, 0.05, n)], ext[::-1])
+    got = iou3d(A, B)
+    want = np.array([[shapely_iou_yaw(a, b) for b in B] for a in A])
+    assert (want > 0).mean() > 0.5
+    np.testing.assert_allclose(got, want, atol=1e-9)
