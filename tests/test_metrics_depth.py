@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from camrot.metrics.depth import METRIC_NAMES, crop_mask, depth_metrics, eval_mask, evaluate_depth
+from camrot.metrics.depth import METRIC_NAMES, crop_mask, depth_metrics, eval_mask, evaluate_depth, kb_crop
 
 LN2 = math.log(2.0)
 
@@ -120,3 +120,12 @@ def test_property_scale(seed, c):
         assert m2[k] == pytest.approx(m1[k], rel=1e-9, abs=1e-12)
     assert m2["rmse"] == pytest.approx(c * m1["rmse"], rel=1e-9)
     assert m2["sq_rel"] == pytest.approx(c * m1["sq_rel"], rel=1e-9)
+
+
+def test_kb_crop():
+    d = np.arange(375 * 1242).reshape(375, 1242)
+    c = kb_crop(d)
+    assert c.shape == (352, 1216)
+    assert c[0, 0] == d[375 - 352, (1242 - 1216) // 2] and c[-1, -1] == d[374, 13 + 1215]
+    with pytest.raises(ValueError):
+        kb_crop(np.zeros((300, 1242)))

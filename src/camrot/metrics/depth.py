@@ -16,6 +16,7 @@ Crops (boolean masks of the gt's shape):
 - ``eigen`` on NYU (480x640): rows 45:471, cols 41:601;
 - ``eigen`` on KITTI: rows int(0.3324324 H):int(0.91351351 H), cols int(0.0359477 W):int(0.96405229 W);
 - ``garg`` (KITTI): rows int(0.40810811 H):int(0.99189189 H), cols int(0.03594771 W):int(0.96405229 W).
+On KITTI the toolbox first applies the KB crop (:func:`kb_crop`, 352 x 1216) to the gt.
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-__all__ = ["METRIC_NAMES", "depth_metrics", "eval_mask", "crop_mask", "evaluate_depth"]
+__all__ = ["METRIC_NAMES", "depth_metrics", "eval_mask", "crop_mask", "evaluate_depth", "kb_crop"]
 
 METRIC_NAMES = ("a1", "a2", "a3", "abs_rel", "sq_rel", "rmse", "rmse_log", "log10", "silog")
 
@@ -46,6 +47,17 @@ def crop_mask(shape: tuple[int, int], crop: str | None, dataset: str = "nyu") ->
     else:
         raise ValueError(f"crop must be None, 'eigen' or 'garg', got {crop!r}")
     return m
+
+
+def kb_crop(depth: Any, height: int = 352, width: int = 1216) -> np.ndarray:
+    """KITTI benchmark crop of a (H, W[, ...]) map: the bottom ``height`` rows, ``width`` centred columns
+    (top = H - height, left = (W - width) // 2), as the toolbox applies to KITTI gt before masking."""
+    d = np.asarray(depth)
+    H, W = d.shape[:2]
+    if H < height or W < width:
+        raise ValueError(f"map {H}x{W} is smaller than the KB crop {height}x{width}")
+    top, left = H - height, (W - width) // 2
+    return d[top:top + height, left:left + width]
 
 
 def eval_mask(gt: Any, min_depth: float = 1e-3, max_depth: float = 10.0, crop: str | None = None,
