@@ -56,6 +56,15 @@ def mmdet3d_fixture_root(camrot_data: Path) -> Path:
 _REPORT: dict = {}
 
 
+@pytest.fixture(autouse=True)
+def _seed_global_rngs():
+    """mmdet3d's transforms draw from numpy's global RNG: seed it so every test is deterministic."""
+    import numpy as np
+
+    np.random.seed(0)
+    yield
+
+
 @pytest.fixture(scope="session")
 def consistency_report() -> dict:
     """Numbers the tests measured (printed at the end of the run, and written to $CAMROT_REPORT if set)."""

@@ -160,3 +160,83 @@ def test_mmdet3d_fixture_frame(mmdet3d_fixture_root, consistency_report):
     out = fusion_dataset(root, pkl, pipe, pts='training/velodyne_reduced')[0]
     ref = fusion_dataset(root, pkl, list(LOAD_FUSION), pts='training/velodyne_reduced')[0]
     _check_alignment(ref, out, consistency_report, "mmdet3d fixture rig+GRST+flip")
+
+
+@pytest.mark.parametrize("angles", [(3.0, 0.0), (3.0, 3.0), (-3.0, -3.0)])
+def test_lidar_boxes_keep_yaw_error_is_reported(kitti_root, kitti_pkl, angles, consistency_report):
+    """Independent oracle: rotate mmdet3d's own box corners about camera 2's centre (from P2 and lidar2cam)."""
+    yaw, pitch = angles
+    pipe = list(LOAD_FUSION) + [dict(ROT, yaw=(yaw, yaw), pitch=(pitch, pitch)), PACK_FUSION]
+    out = fusion_dataset(kitti_root, kitti_pkl, pipe)[1]
+    ref = _reference(kitti_root, kitti_pkl, 1)
+    rec = out['data_samples'].metainfo['camrot']
+    L = np64(ref['lidar2cam'])
+    P2 = np64(ref['cam2img'])[:3]
+    t = np.linalg.solve(P2[:, :3], P2[:, 3])                      # rect -> camera 2 is X + t
+    c0 = np64(ref['gt_bboxes_3d'].corners)                        # (N, 8, 3) LiDAR
+    cam = c0 @ L[:3, :3].T + L[:3, 3] + t
+    exact = ((cam @ rec['R'].T) - t - L[:3, 3]) @ np.linalg.inv(L[:3, :3]).T
+    new = np64(out['data_samples'].gt_instances_3d.bboxes_3d.corners)
+    d = np.linalg.norm(new - exact, axis=-1).max(-1)
+    np.testing.assert_allclose(d, rec['corner_errors'], atol=2e-4)
+    consistency_report[f"lidar keep_yaw yaw{yaw:+g} pitch{pitch:+g}"] = dict(
+        max_corner_error_m=rec['max_corner_error'], measured_m=float(d.max()))
+    if pitch == 0:
+        assert rec['max_corner_error'] < 0.01   # only KITTI's small camera/LiDAR tilt
+    else:
+        assert rec['max_corner_error'] > 0.02
+
+
+def test_mvxnet_order_resize_after(kitti_root, kitti_pkl, consistency_report):
+    """The recipe's order: CameraRotation3D, RandomResize, GlobalRotScaleTrans, RandomFlip3D."""
+    resize = dict(type='RandomResize', scale=[(640, 192), (2560, 768)], keep_ratio=True)
+    pipe = list(LOAD_FUSION) + [ROT, resize, GRST, flip(1.0), PACK_FUSION]
+    out = fusion_dataset(kitti_root, kitti_pkl, pipe)[1]
+    ref = _reference(kitti_root, kitti_pkl, 1)
+    uv0, uv_new, _ = _check_alignment(ref, out, consistency_report, "rig+resize+GRST+flip frame1")
+    meta = out['data_samples'].metainfo
+    sx, sy = np.ravel(meta['scale_factor'])[:2]
+    assert (sx, sy) != (1.0, 1.0)
+    img = chw_to_hwc(out['inputs']['img'])
+    uv = np.stack([(uv_new[:, 0] + 0.5) * sx - 0.5, (uv_new[:, 1] + 0.5) * sy - 0.5], 1)  # cv2 resize
+    uv[:, 0] = img.shape[1] - 1 - uv[:, 0]                                                  # fliplr
+    c_orig, c_new = bilinear(ref['img'], uv0), bilinear(img, uv)
+    e = float(np.abs(c_new - c_orig).mean())
+    consistency_report["colour rig+resize+GRST+flip frame1"] = dict(mean_abs=e, scale=[float(sx), float(sy)])
+    assert e < 8.0
+
+
+@pytest.mark.parametrize("p_flip", [0.0, 1.0])
+def test_pointfusion_point_sample_sees_the_right_colours(kitti_root, kitti_pkl, p_flip, consistency_report):
+    """mmdet3d's own PointFusion sampler (point_sample), with the final image as the feature map."""
+    from mmdet3d.models.layers.fusion_layers.point_fusion import point_sample
+
+    resize = dict(type='RandomResize', scale=[(640, 192), (2560, 768)], keep_ratio=True)
+    pipe = list(LOAD_FUSION) + [ROT, resize, GRST, flip(p_flip), PACK_FUSION]
+    out = fusion_dataset(kitti_root, kitti_pkl, pipe)[0]
+    ref = _reference(kitti_root, kitti_pkl, 0)
+    meta = out['data_samples'].metainfo
+    feats = out['inputs']['img'][None].float()
+    pts = out['inputs']['points'][:, :3]
+
+    def sample(lidar2img):
+        return point_sample(meta, feats, pts, torch.as_tensor(lidar2img, dtype=torch.float32), 'LIDAR',
+                            img_scale_factor=pts.new_tensor(np.ravel(meta['scale_factor'])[:2]),
+                            img_crop_offset=pts.new_tensor([0.0, 0.0]), img_flip=meta.get('flip', False),
+                            img_pad_shape=meta['img_shape'][:2], img_shape=meta['img_shape'][:2]).numpy()
+
+    uv0, z0 = project(ref['lidar2img'], np64(ref['points'].tensor[:, :3]))
+    H0, W0 = ref['img'].shape[:2]
+    rec = meta['camrot']
+    exp = apply_h(rec['H'], uv0)
+    Hn, Wn = rec['dst_shape']
+    sel = (z0 > 1) & (uv0[:, 0] > 2) & (uv0[:, 0] < W0 - 3) & (uv0[:, 1] > 2) & (uv0[:, 1] < H0 - 3)
+    sel &= (exp[:, 0] > 2) & (exp[:, 0] < Wn - 3) & (exp[:, 1] > 2) & (exp[:, 1] < Hn - 3)
+    c_orig = bilinear(ref['img'], uv0[sel])
+    e = np.abs(sample(meta['lidar2img'])[sel] - c_orig).mean()
+    e_ctrl = np.abs(sample(ref['lidar2img'])[sel] - c_orig).mean()   # calibration not updated
+    consistency_report[f"PointFusion point_sample colour flip{p_flip:g}"] = dict(mean_abs=float(e),
+                                                                                control=float(e_ctrl))
+    # PointFusion's own conventions (u*s resize, W-u flip, align_corners=True over W not W-1) cost
+    # about a pixel, so this is looser than the exact colour checks above
+    assert e < 12.0 and e < 0.3 * e_ctrl, (e, e_ctrl)
