@@ -25,7 +25,8 @@ from ..geometry.mirrors import CORNER_SIGNS
 
 __all__ = ["iou3d", "intersection_volume", "box_volume", "fit_boxes", "iou3d_bruteforce"]
 
-#: Relative tolerance on the parallelepiped fit of the 8 corners (residual / largest edge).
+#: Tolerance on the parallelepiped fit of the 8 corners: residual / largest edge (or 16 ulps of the
+#: input dtype at its largest coordinate, whichever is larger, for float32 input far from the origin).
 CORNER_RTOL = 1e-3
 #: A box whose smallest thickness is below this fraction of its largest edge is degenerate.
 THICKNESS_RTOL = 1e-9
@@ -101,7 +102,10 @@ def fit_boxes(corners: Any, name: str = "corners") -> tuple[np.ndarray, np.ndarr
     resid = np.linalg.norm(recon - c, axis=-1).max(axis=1)
     lengths = np.linalg.norm(E, axis=1)                  # (N, 3) edge lengths
     scale = lengths.max(axis=1)
-    bad = np.flatnonzero(~(resid <= CORNER_RTOL * scale))
+    # allow the input's own rounding (e.g. float32 corners far from the origin)
+    eps = np.finfo(np.asarray(corners).dtype).eps if np.issubdtype(np.asarray(corners).dtype, np.floating) else 0.0
+    tol = np.maximum(CORNER_RTOL * scale, 16 * eps * np.abs(c).max(axis=(1, 2)))
+    bad = np.flatnonzero(~(resid <= tol))
     if len(bad):
         raise ValueError(
             f"{name}: boxes {bad[:10].tolist()} do not form a cuboid in Omni3D/pytorch3d corner order "
@@ -265,7 +269,10 @@ def _pair_volumes(ca: np.ndarray, EA: np.ndarray, cb: np.ndarray, EB: np.ndarray
     return np.minimum(res, np.minimum(volB, 1.0))
 
 
-def _pairwise(corners_a: Any, corners_b: Any, aligned: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _pairwise(corners_a: Any, corners_b: Any, aligned: bool, block: int = 1 << 20
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(intersection, vol_a, vol_b), each (N, M) (or (N,) if aligned); ``block`` bounds the pairs
+    handled at once so that memory stays bounded for large N x M."""
     ca, EA = fit_boxes(corners_a, "corners_a")
     cb, EB = fit_boxes(corners_b, "corners_b")
     if aligned and len(ca) != len(cb):
@@ -276,25 +283,33 @@ def _pairwise(corners_a: Any, corners_b: Any, aligned: bool) -> tuple[np.ndarray
         ca, cb = ca - off, cb - off
     va = np.abs(np.linalg.det(EA)) if len(EA) else np.zeros(0)
     vb = np.abs(np.linalg.det(EB)) if len(EB) else np.zeros(0)
+
     def radius(E: np.ndarray) -> np.ndarray:              # circumradius of a parallelepiped
+        if len(E) == 0:
+            return np.zeros(0)
         return 0.5 * np.linalg.norm(np.einsum("nij,kj->nki", E, CORNER_SIGNS), axis=2).max(axis=1)
-    ra = radius(EA) if len(EA) else np.zeros(0)
-    rb = radius(EB) if len(EB) else np.zeros(0)
+    ra, rb = radius(EA), radius(EB)
+
+    def volumes(ia: np.ndarray, ib: np.ndarray) -> np.ndarray:
+        d2 = ((ca[ia] - cb[ib]) ** 2).sum(-1)
+        ci = np.flatnonzero(d2 < (ra[ia] + rb[ib]) ** 2)  # bounding spheres overlap
+        inter = np.zeros(len(ia))
+        inter[ci] = _pair_volumes(ca[ia[ci]], EA[ia[ci]], cb[ib[ci]], EB[ib[ci]]) * va[ia[ci]]
+        return inter
+
     if aligned:
-        ia = ib = np.arange(len(ca))
-        shape: tuple[int, ...] = (len(ca),)
-        d2 = ((ca - cb) ** 2).sum(-1)
-    else:
-        ia, ib = np.meshgrid(np.arange(len(ca)), np.arange(len(cb)), indexing="ij")
-        ia, ib = ia.ravel(), ib.ravel()
-        shape = (len(ca), len(cb))
-        d2 = ((ca[:, None, :] - cb[None, :, :]) ** 2).sum(-1).ravel() if len(ia) else np.zeros(0)
-    cand = d2 < (ra[ia] + rb[ib]) ** 2                    # bounding spheres overlap
-    inter = np.zeros(len(ia))
-    ci = np.flatnonzero(cand)
-    rel = _pair_volumes(ca[ia[ci]], EA[ia[ci]], cb[ib[ci]], EB[ib[ci]])
-    inter[ci] = rel * va[ia[ci]]
-    return inter.reshape(shape), va[ia].reshape(shape), vb[ib].reshape(shape)
+        idx = np.arange(len(ca))
+        inter = np.concatenate([volumes(idx[s:s + block], idx[s:s + block]) for s in range(0, len(ca), block)]
+                               ) if len(ca) else np.zeros(0)
+        return inter, va, vb
+    N, M = len(ca), len(cb)
+    inter = np.zeros((N, M))
+    rows = max(1, block // max(M, 1))
+    jb = np.arange(M)
+    for s in range(0, N, rows):
+        ia = np.repeat(np.arange(s, min(N, s + rows)), M)
+        inter[s:s + rows] = volumes(ia, np.tile(jb, len(ia) // M if M else 0)).reshape(-1, M)
+    return inter, np.broadcast_to(va[:, None], (N, M)), np.broadcast_to(vb[None, :], (N, M))
 
 
 def intersection_volume(corners_a: Any, corners_b: Any, aligned: bool = False) -> np.ndarray:
