@@ -304,11 +304,13 @@ def _pairwise(corners_a: Any, corners_b: Any, aligned: bool, block: int = 1 << 2
         return inter, va, vb
     N, M = len(ca), len(cb)
     inter = np.zeros((N, M))
+    if N == 0 or M == 0:
+        return inter, np.zeros((N, M)), np.zeros((N, M))
     rows = max(1, block // max(M, 1))
     jb = np.arange(M)
     for s in range(0, N, rows):
         ia = np.repeat(np.arange(s, min(N, s + rows)), M)
-        inter[s:s + rows] = volumes(ia, np.tile(jb, len(ia) // M if M else 0)).reshape(-1, M)
+        inter[s:s + rows] = volumes(ia, np.tile(jb, len(ia) // M)).reshape(-1, M)
     return inter, np.broadcast_to(va[:, None], (N, M)), np.broadcast_to(vb[None, :], (N, M))
 
 
