@@ -374,3 +374,14 @@ def test_thin_and_elongated_boxes_yaw_only():
     want = np.array([[shapely_iou_yaw(a, b) for b in B] for a in A])
     assert (want > 0).mean() > 0.5
     np.testing.assert_allclose(got, want, atol=1e-9)
+
+
+def test_blocked_evaluation_matches():
+    from camrot.metrics.iou3d import _pairwise
+    rng = np.random.default_rng(12)
+    A, B = random_boxes(rng, 13), random_boxes(rng, 9)
+    full = _pairwise(A, B, aligned=False)[0]
+    for block in (1, 7, 50):
+        np.testing.assert_array_equal(_pairwise(A, B, aligned=False, block=block)[0], full)
+        np.testing.assert_array_equal(_pairwise(A, B[:9].repeat(2, 0)[:13], aligned=True, block=block)[0],
+                                      _pairwise(A, B[:9].repeat(2, 0)[:13], aligned=True)[0])
