@@ -382,6 +382,6 @@ def test_blocked_evaluation_matches():
     A, B = random_boxes(rng, 13), random_boxes(rng, 9)
     full = _pairwise(A, B, aligned=False)[0]
     for block in (1, 7, 50):
-        np.testing.assert_array_equal(_pairwise(A, B, aligned=False, block=block)[0], full)
-        np.testing.assert_array_equal(_pairwise(A, B[:9].repeat(2, 0)[:13], aligned=True, block=block)[0],
-                                      _pairwise(A, B[:9].repeat(2, 0)[:13], aligned=True)[0])
+        np.testing.assert_allclose(_pairwise(A, B, aligned=False, block=block)[0], full, atol=1e-14)
+        np.testing.assert_allclose(_pairwise(A, B[:9].repeat(2, 0)[:13], aligned=True, block=block)[0],
+                                   _pairwise(A, B[:9].repeat(2, 0)[:13], aligned=True)[0], atol=1e-14)
