@@ -161,9 +161,12 @@ def test_real_frame_and_table(camrot_data, tmp_path):
     assert "mAP0.5" in table and "bed" in table
     pf = tmp_path / "pred.json"
     pf.write_text(json.dumps(preds))
-    out = subprocess.run([sys.executable, "-m", "camrot.cli.eval_cmd", "omni3d", str(path), str(pf)],
+    jf = tmp_path / "out.json"
+    out = subprocess.run([sys.executable, "-m", "camrot.cli.eval_cmd", "omni3d", str(path), str(pf), "--json", str(jf)],
                          capture_output=True, text=True, check=True).stdout
     assert "100.00" in out and "IoU3D" in out
+    saved = json.loads(jf.read_text())
+    assert saved["overall"]["AP3D"] == pytest.approx(100.0) and saved["per_category"]["bed"]["AP3D-far"] is None
 
 
 def test_console_script_if_wired(camrot_data, tmp_path):

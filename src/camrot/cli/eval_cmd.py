@@ -14,9 +14,11 @@ def _omni3d(args: argparse.Namespace) -> int:
     res = evaluate_omni3d(args.gt, args.pred, max_dets=args.max_dets, convention=conv)
     print(format_table(res))
     if args.json:
-        out = {"overall": res["overall"], "per_category": res["per_category"]}
+        def clean(d: dict) -> dict:                      # NaN (no value) -> null, for strict JSON
+            return {k: clean(v) if isinstance(v, dict) else (None if v != v else v) for k, v in d.items()}
+        out = {"overall": clean(res["overall"]), "per_category": clean(res["per_category"])}
         with open(args.json, "w") as f:
-            json.dump(out, f, indent=2, allow_nan=True)
+            json.dump(out, f, indent=2, allow_nan=False)
     return 0
 
 
