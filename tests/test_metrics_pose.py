@@ -107,3 +107,37 @@ def test_yaw_then_tilt_decomposition(yaw, tilt, seed):
     Rp = Rg @ R([1, 0, 0], tilt)
     assert gravity_error(Rp, Rg)[0] == pytest.approx(abs(tilt), abs=1e-6)
     assert heading_error(Rp, Rg)[0] == pytest.approx(0.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("kind", ["rotation", "mirror"])
+def test_errors_invariant_under_3drot_of_both(camrot_data, kind):
+    # A camera rotation, or a chirality-safe mirror, applied to prediction and ground truth alike
+    # must not change any pose error nor IoU3D (real SUN RGB-D frame in Omni3D format).
+    import json
+
+    import camrot
+    from camrot.geometry.cuboids import cuboid_corners, omni3d_extent
+    from camrot.metrics.iou3d import iou3d
+
+    gt = json.loads((camrot_data / "omni3d_sunrgbd" / "omni3d_sunrgbd.json").read_text())
+    im = gt["images"][0]
+    cam = camrot.Camera(np.array(im["K"]), im["width"], im["height"])
+    anns = gt["annotations"]
+    Rg = np.array([a["R_cam"] for a in anns])
+    cg = np.array([a["center_cam"] for a in anns])
+    sg = omni3d_extent(np.array([a["dimensions"] for a in anns]))
+    rng = np.random.default_rng(0)
+    Rp = Rg @ Rotation.from_rotvec(rng.normal(0, 0.15, (len(anns), 3))).as_matrix()
+    cp = cg + rng.normal(0, 0.1, cg.shape)
+    sp = sg * rng.uniform(0.8, 1.2, sg.shape)
+    T = camrot.rotation(cam, yaw=9, pitch=-4, roll=5) if kind == "rotation" else camrot.mirror(cam)
+    before = pose_errors(Rp, cp, sp, Rg, cg, sg)
+    Rg2, cg2, sg2 = T.apply_cuboids(Rg, cg, sg, free_axis=2)
+    Rp2, cp2, sp2 = T.apply_cuboids(Rp, cp, sp, free_axis=2)
+    after = pose_errors(Rp2, cp2, sp2, Rg2, cg2, sg2)
+    for k in before:
+        np.testing.assert_allclose(after[k], before[k], atol=1e-6, err_msg=k)
+    iou_before = iou3d(cuboid_corners(Rp, cp, sp), cuboid_corners(Rg, cg, sg), aligned=True)
+    iou_after = iou3d(cuboid_corners(Rp2, cp2, sp2), cuboid_corners(Rg2, cg2, sg2), aligned=True)
+    np.testing.assert_allclose(iou_after, iou_before, atol=1e-9)
+    assert (iou_before > 0).all()
