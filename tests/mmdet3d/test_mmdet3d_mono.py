@@ -159,3 +159,25 @@ def test_bad_input_is_a_clear_error(kitti_root, kitti_pkl):
         t(r)
     with pytest.raises(ValueError, match="mode must be"):
         CameraRotation3D(mode='lidar')
+
+
+def test_rotation_composed_with_mirror(kitti_root, kitti_pkl):
+    ref, out = _run(kitti_root, kitti_pkl, 1, rot(yaw=(2, 2), pitch=0, mirror=1.0))
+    s = out['data_samples']
+    rec = s.metainfo['camrot']
+    assert rec['mirrored'] and np.linalg.det(rec['R']) < 0
+    uv0, _ = _corners_px(ref['gt_bboxes_3d'], ref['cam2img'])
+    uv1, _ = _corners_px(s.gt_instances_3d.bboxes_3d, s.metainfo['cam2img'])
+    exp = apply_h(rec['H'], uv0.reshape(-1, 2)).reshape(uv0.shape)
+    d = np.linalg.norm(uv1[:, :, None] - exp[:, None], axis=-1).min(-1)   # corner order permutes
+    assert d.max() <= 1e-3
+
+
+def test_fusion_input_without_lidar2cam(kitti_root, kitti_pkl):
+    from camrot.adapters.mmdet3d import CameraRotation3D
+    from mmdet3d_helpers import LOAD_FUSION, fusion_dataset
+
+    r = dict(fusion_dataset(kitti_root, kitti_pkl, list(LOAD_FUSION))[0])
+    r.pop('lidar2cam')
+    with pytest.raises(ValueError, match="lidar2cam"):
+        CameraRotation3D(prob=1.0, seed=0)(r)
