@@ -9,11 +9,13 @@ Algorithm (per pair A, B), see docs/metrics.md:
    vol(A); convexity and intersections are preserved). This also removes any common offset.
 3. Exact-preserving rejection: bounding spheres, then the 15-axis separating-axis test
    (IoU = 0); containment of one box in the other (intersection = the smaller box).
-4. Otherwise clip B, a convex polyhedron stored as faces of *unordered directed edges*, by the
-   planes of the unit cube that B crosses (Sutherland-Hodgman per face; the new cap face
-   collects the closing segments, so no vertex ordering is ever needed). Intersection points are
-   computed with a formula symmetric in the two edge ends, so shared vertices stay bitwise equal.
-5. Volume by the divergence theorem: V = 1/6 sum_f q_f . sum_e (a_e x b_e), q_f a point on face f.
+4. Otherwise clip B by the planes of the unit cube that it crosses. B, a convex polyhedron, is
+   stored as its directed edges, each once, indexed by its two faces (Sutherland-Hodgman per
+   face: every face that crosses the plane gets a closing edge exit -> entry, which it shares
+   with the new cap face, so no vertex ordering is ever needed). New vertices are computed with
+   a formula symmetric in the two edge ends, so shared vertices stay bitwise equal.
+5. Volume by the divergence theorem: V = 1/6 sum_f q_f . sum_(e in f) (a_e x b_e), q_f a point
+   on face f's plane.
 """
 from __future__ import annotations
 
@@ -35,20 +37,25 @@ _TOL = 1e-12
 
 _POS = [np.flatnonzero(CORNER_SIGNS[:, j] > 0) for j in range(3)]
 _NEG = [np.flatnonzero(CORNER_SIGNS[:, j] < 0) for j in range(3)]
-# Face loops in corner signs: face (+/-) j, CCW about +e_j x ... for det(E) > 0 (outward normal).
-_FACE_LOOPS = []
-for _j in range(3):
-    _p, _q = (_j + 1) % 3, (_j + 2) % 3
-    for _sj in (1.0, -1.0):
-        loop = []
-        for sp, sq in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
-            s = np.zeros(3)
-            s[_j], s[_p], s[_q] = _sj, sp, sq
-            loop.append(s)
-        if _sj < 0:
-            loop = loop[::-1]
-        _FACE_LOOPS.append(np.array(loop))
-_FACE_LOOPS_ARR = np.stack(_FACE_LOOPS)                 # (6 faces, 4 vertices, 3 signs)
+
+
+def _face_loops() -> list[np.ndarray]:
+    """Corner signs (4, 3) of each face (+x, -x, +y, -y, +z, -z), counter-clockwise about the
+    outward normal when det(E) > 0."""
+    loops = []
+    for j in range(3):
+        p, q = (j + 1) % 3, (j + 2) % 3
+        for sj in (1.0, -1.0):
+            loop = []
+            for sp, sq in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+                v = np.zeros(3)
+                v[j], v[p], v[q] = sj, sp, sq
+                loop.append(v)
+            loops.append(np.array(loop if sj > 0 else loop[::-1]))
+    return loops
+
+
+_FACE_LOOPS = _face_loops()
 #: The cube's clipping planes (axis, sign): sign * u[axis] <= 1/2.
 _PLANES = [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0)]
 _FACE_NORMAL_SIGNS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
@@ -336,6 +343,8 @@ def iou3d(corners_a: Any, corners_b: Any, aligned: bool = False) -> np.ndarray:
     Raises:
         ValueError: wrong shape, non-finite corners, corners that are not a cuboid in that order,
             or a degenerate (zero-volume) box.
+        FloatingPointError: if clipping stays inconsistent even with a 1e-6 band (a safety net that
+            no test configuration reaches; near-degenerate pairs are retried with wider bands first).
     """
     inter, va, vb = _pairwise(corners_a, corners_b, aligned)
     union = va + vb - inter
