@@ -15,43 +15,49 @@ from .._xp import is_torch, like, matvec, mT, namespace
 from .homography import w_plane
 
 
-def plane_map(abc: Any, width: int, height: int, dtype: Any = np.float32) -> Any:
+def plane_map(abc: Any, width: int, height: int, dtype: Any = np.float32, out: Any = None) -> Any:
     """Affine planes ``a u' + b v' + c`` over the pixel centres of a width x height canvas.
 
     ``abc`` (..., 3) -> (..., height, width). ``a u' + c`` and ``b v'`` are evaluated in float64
     and cast to ``dtype`` before the sum. numpy or torch (a torch ``dtype`` for torch input;
     a numpy dtype is mapped to the torch one); torch input stays on its device and differentiable.
+    ``out``: an optional array of the result's shape and dtype to write into (no autograd).
     """
     if is_torch(abc):
         torch = namespace(abc)
         abc64 = abc.to(torch.float64)
-        out = dtype if isinstance(dtype, torch.dtype) else torch.from_numpy(np.zeros(0, dtype)).dtype
-        cast = lambda x: x.to(out)  # noqa: E731
+        tdt = dtype if isinstance(dtype, torch.dtype) else torch.from_numpy(np.zeros(0, dtype)).dtype
+        cast = lambda x: x.to(tdt)  # noqa: E731
     else:
         abc64 = np.asarray(abc, dtype=np.float64)
         cast = lambda x: x.astype(dtype)  # noqa: E731
     a, b, c = abc64[..., 0:1], abc64[..., 1:2], abc64[..., 2:3]
     u = cast(a * like(np.arange(width, dtype=np.float64), abc64) + c)
     v = cast(b * like(np.arange(height, dtype=np.float64), abc64))
-    return v[..., :, None] + u[..., None, :]
+    if out is None:
+        return v[..., :, None] + u[..., None, :]
+    return namespace(abc).add(v[..., :, None], u[..., None, :], out=out)
 
 
-def w_map(H_inv: Any, width: int, height: int, dtype: Any = np.float32) -> Any:
+def w_map(H_inv: Any, width: int, height: int, dtype: Any = np.float32, out: Any = None) -> Any:
     """w(u', v') (..., height, width) over a destination canvas, from ``H_inv`` (..., 3, 3).
 
     The plane of :func:`camrot.geometry.homography.w_plane` evaluated by :func:`plane_map`; numpy or torch.
     """
-    return plane_map(w_plane(H_inv), width, height, dtype)
+    return plane_map(w_plane(H_inv), width, height, dtype, out)
 
 
-def update_depth(z: Any, w: Any) -> Any:
-    """z-depth: ``z' = z / w`` (0 stays 0, NaN stays NaN). Exact for the sampled 3D point's ray."""
-    return z / w
+def update_depth(z: Any, w: Any, out: Any = None) -> Any:
+    """z-depth: ``z' = z / w`` (0 stays 0, NaN stays NaN). Exact for the sampled 3D point's ray.
+
+    ``out``: optional array to write into (may be ``z`` itself; no autograd).
+    """
+    return z / w if out is None else namespace(z).divide(z, w, out=out)
 
 
-def update_disparity(d: Any, w: Any) -> Any:
-    """Disparity / inverse depth: ``d' = d * w``."""
-    return d * w
+def update_disparity(d: Any, w: Any, out: Any = None) -> Any:
+    """Disparity / inverse depth: ``d' = d * w`` (``out`` as in :func:`update_depth`)."""
+    return d * w if out is None else namespace(d).multiply(d, w, out=out)
 
 
 def linear_parts(A: np.ndarray) -> tuple[float | None, np.ndarray]:

@@ -110,7 +110,11 @@ class RandomCameraRotation(nn.Module):
             raise TypeError("batch['image'] must be a (B, C, H, W) tensor")
         T = self.sample_transform(K.to(img.device), tuple(img.shape[-2:]), generator)
         self.last_transform = T
-        return self.apply(T, batch), T
+        T._use_workspace = img.device.type == "cpu"  # reuse big CPU buffers across calls...
+        try:
+            return self.apply(T, batch), T
+        finally:
+            T._release()  # ...and never hand them out: T recomputes its grid if used later
 
     def apply(self, T: BatchedCameraTransform, batch: dict) -> dict:
         """Apply a given batched transform to a batch dict with this module's options."""

@@ -21,6 +21,7 @@ are False in :meth:`BatchedCameraTransform.valid_mask`.
 from __future__ import annotations
 
 import math
+import threading
 from typing import Any, Callable, Literal, Sequence
 
 import numpy as np
@@ -43,6 +44,28 @@ _FAR = 1e4  # normalised grid coordinate far outside [-1, 1] (zero padding for e
 _MIN_W = 1e-6  # below this w somewhere on the canvas, the grid is clamped and w <= 0 masked
 _EXACT_FLOAT = (torch.bool, torch.uint8, torch.int8, torch.int16)  # nearest through float32 is exact
 _HALF = (torch.float16, torch.bfloat16)
+
+
+_POOL = threading.local()
+
+
+def _scratch(name: str, shape: tuple[int, ...], dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """This thread's reusable buffer for ``name``: big CPU tensors are not allocated (page-faulted) per call."""
+    pool = getattr(_POOL, "buffers", None)
+    if pool is None:
+        pool = _POOL.buffers = {}
+    key = (name, shape, dtype, device)
+    buf = pool.get(key)
+    if buf is None:
+        for k in [k for k in pool if k[0] == name]:  # one buffer per name: a new shape replaces the old
+            del pool[k]
+        buf = pool[key] = torch.empty(shape, dtype=dtype, device=device)
+    return buf
+
+
+def release_workspace() -> None:
+    """Free this thread's reusable CPU buffers (the random policy's grid and w maps)."""
+    _POOL.buffers = {}
 
 
 def _size(name: str, s: Any) -> tuple[int, int]:
@@ -101,6 +124,7 @@ class BatchedCameraTransform:
         self.H_inv = homography(self.K_dst, torch.linalg.inv(self.R), self.K_src)
         self.is_mirror = torch.linalg.det(self.R) < 0
         self._cache: dict[Any, Any] = {}
+        self._use_workspace = False
 
     # -- basics -------------------------------------------------------------
     @property
@@ -162,32 +186,65 @@ class BatchedCameraTransform:
                 self._cache["behind"] = bool((abc @ corners.T).min() <= _MIN_W)
         return self._cache["behind"]
 
+    def _buffer(self, name: str, shape: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
+        """A result buffer: fresh, or the thread's reused workspace while a policy call owns this transform."""
+        if self._use_workspace:
+            return _scratch(name, shape, dtype, self.device)
+        return torch.empty(shape, dtype=dtype, device=self.device)
+
     def _sampling(self, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
         """(grid (B, H', W', 2), w (B, H', W')) in ``dtype`` (float32 or float64), cached.
 
         grid is the source location of every destination pixel in grid_sample's normalised
-        coordinates, (-_FAR, -_FAR) where the ray is behind the source camera. One
-        :func:`~camrot.geometry.dense.plane_map` call evaluates the three planes of
-        ``norm @ H_inv`` (x and y numerators, and ``w_plane(H_inv)``, so ``w`` equals
-        ``w_map(H_inv)``), then one division writes the grid.
+        coordinates, (-_FAR, -_FAR) where the ray is behind the source camera. The planes of
+        ``norm @ H_inv`` (x and y numerators) and ``w_plane(H_inv)`` (so ``w`` equals
+        ``w_map(H_inv)``) are evaluated by :func:`~camrot.geometry.dense.plane_map`, then one
+        division writes the grid. On the CPU without autograd this runs per sample into small
+        reused buffers that stay in cache (the valid mask is taken there too); elsewhere batched.
         """
         key = ("grid", dtype)
-        if key not in self._cache:
-            (h, w), (hd, wd) = self.src_size, self.dst_size
-            Hi = self.H_inv
-            # source pixel u -> grid_sample's (2u + 1) / W - 1 (align_corners=False)
-            norm = like(np.array([[2.0 / w, 0.0, 1.0 / w - 1.0], [0.0, 2.0 / h, 1.0 / h - 1.0]]), Hi)
-            planes = plane_map(torch.cat([norm @ Hi, w_plane(Hi)[:, None]], 1), wd, hd, dtype)  # (B, 3, H', W')
+        if key in self._cache:
+            return self._cache[key]
+        (h, w), (hd, wd), B = self.src_size, self.dst_size, self.batch_size
+        Hi = self.H_inv
+        # source pixel u -> grid_sample's (2u + 1) / W - 1 (align_corners=False)
+        norm = like(np.array([[2.0 / w, 0.0, 1.0 / w - 1.0], [0.0, 2.0 / h, 1.0 / h - 1.0]]), Hi)
+        abc = torch.cat([norm @ Hi, w_plane(Hi)[:, None]], 1)  # (B, 3, 3): x, y numerators and w
+        behind = self._behind_possible()
+        if (torch.is_grad_enabled() and abc.requires_grad) or self.device.type != "cpu":
+            planes = plane_map(abc, wd, hd, dtype)  # (B, 3, H', W')
             wm = planes[:, 2]
             if torch.is_grad_enabled() and planes.requires_grad:
                 grid = (planes[:, :2] / planes[:, 2:]).permute(0, 2, 3, 1)
             else:
-                grid = torch.empty((self.batch_size, hd, wd, 2), dtype=dtype, device=self.device)
+                grid = torch.empty((B, hd, wd, 2), dtype=dtype, device=self.device)
                 torch.div(planes[:, :2], planes[:, 2:], out=grid.permute(0, 3, 1, 2))
-            if self._behind_possible():
+            if behind:
                 grid = torch.where((wm > 0)[..., None], grid.clamp(-_FAR, _FAR), -_FAR)
-            self._cache[key] = (grid, wm)
-        return self._cache[key]
+        else:
+            abc = abc.detach()
+            cplx = torch.complex64 if dtype == torch.float32 else torch.complex128
+            pairs = self._buffer("grid", (B, hd, wd), cplx)  # (x, y) interleaved: torch.complex is a fast interleave
+            grid = torch.view_as_real(pairs)
+            wm = self._buffer("w", (B, hd, wd), dtype)
+            valid = torch.empty((B, hd, wd), dtype=torch.bool)
+            num = _scratch("num", (2, hd, wd), dtype, self.device)
+            gxy = _scratch("gxy", (2, hd, wd), dtype, self.device)
+            absg = _scratch("abs", (2, hd, wd), dtype, self.device)
+            inside = _scratch("inside", (2, hd, wd), torch.bool, self.device)
+            for b in range(B):
+                plane_map(abc[b, 2], wd, hd, dtype, out=wm[b])
+                plane_map(abc[b, :2], wd, hd, dtype, out=num)
+                torch.div(num, wm[b], out=gxy)
+                if behind:
+                    gxy.clamp_(-_FAR, _FAR).masked_fill_(wm[b] <= 0, -_FAR)
+                torch.complex(gxy[0], gxy[1], out=pairs[b])
+                torch.le(torch.abs(gxy, out=absg), 1.0, out=inside)
+                torch.logical_and(inside[0], inside[1], out=valid[b])
+            if dtype == torch.float32:
+                self._cache["valid"] = valid
+        self._cache[key] = (grid, wm)
+        return grid, wm
 
     def grid(self, dtype: torch.dtype = torch.float32) -> torch.Tensor:
         """(B, H', W', 2) sampling grid for ``grid_sample(..., align_corners=False)``."""
@@ -212,14 +269,19 @@ class BatchedCameraTransform:
     def valid_mask(self) -> torch.Tensor:
         """Bool (B, H', W'): destination pixels whose nearest source pixel exists and whose ray is in front.
 
-        A nearest warp of ones, as the core's footprint mask, so it agrees with every nearest target.
+        ``|grid| <= 1`` on both axes (the source location lies in [-0.5, W-0.5] x [-0.5, H-0.5],
+        so its nearest pixel exists, up to rounding ties), False where w <= 0.
         """
         if "valid" not in self._cache:
-            ones = torch.ones((1, 1, 1, 1), dtype=torch.float32, device=self.device)
-            hit = F.grid_sample(ones.expand(self.batch_size, 1, *self.src_size), self.grid(torch.float32).detach(),
-                                mode="nearest", padding_mode="zeros", align_corners=False)
-            self._cache["valid"] = hit[:, 0] > 0.5
+            g = self.grid(torch.float32)
+            if "valid" not in self._cache:
+                self._cache["valid"] = (g.detach().abs() <= 1.0).all(-1)
         return self._cache["valid"]
+
+    def _release(self) -> None:
+        """Forget cached grids (they may live in the thread's workspace); later calls recompute them."""
+        self._use_workspace = False
+        self._cache.clear()
 
     # -- dense targets ------------------------------------------------------
     def _dense(self, name: str, x: Any, channels: int | None = None) -> tuple[torch.Tensor, bool]:
@@ -252,11 +314,10 @@ class BatchedCameraTransform:
                          (-2,): np.array([[1.0, 0, 0], [0, -1, h - 1], [0, 0, 1]]),
                          (-2, -1): np.array([[-1.0, 0, w - 1], [0, -1, h - 1], [0, 0, 1]])}
                 Hs = self.H.detach().double().numpy()
-                for b in range(self.batch_size):
-                    for dims, M in flips.items():
-                        if np.allclose(Hs[b], M, atol=1e-9, rtol=0):
-                            found.append((b, dims))
-                            break
+                Ms = np.stack(list(flips.values()))
+                hit = np.abs(Hs[:, None] - Ms[None]).max((-1, -2)) <= 1e-9  # (B, 4), as the core's allclose
+                keys = list(flips)
+                found = [(int(b), keys[int(np.argmax(hit[b]))]) for b in np.flatnonzero(hit.any(1))]
             self._cache["exact"] = found
         return self._cache["exact"]
 
@@ -342,7 +403,11 @@ class BatchedCameraTransform:
     def _valued(self, name: str, z: torch.Tensor, update: Callable, fill: float) -> torch.Tensor:
         x, squeeze = self._dense(name, z)
         zs = self._grid_sample(x, "nearest")
-        out = update(zs, self.w(zs.dtype)[:, None])
+        w = self.w(zs.dtype)[:, None]
+        if torch.is_grad_enabled() and (zs.requires_grad or w.requires_grad):
+            out = update(zs, w)
+        else:
+            out = update(zs, w, out=zs)  # in place on the fresh sample
         if fill != 0 or self._behind_possible():
             out = torch.where(self.valid_mask()[:, None], out, float(fill))
         if not x.is_floating_point():
