@@ -205,3 +205,61 @@ def test_properties_order_and_score_transform(seed, n_gt, n_fp):
         assert again[k] == pytest.approx(base[k], nan_ok=True)
     exact = [pred(img, b, 1.0) for img, b in gts] + [pred(1, cube(-50.0), 0.5) for _ in range(n_fp)]
     assert evaluate_omni3d(gt, exact)["overall"]["AP3D"] == pytest.approx(100.0)
+
+
+def test_matches_pycocotools_cocoeval_with_3d_ious():
+    # Oracle: pycocotools' COCOeval (the code Omni3D's evaluator derives from) with its IoU replaced
+    # by our exact IoU3D and its area ranges used as depth bins (area := depth). No ignored gts here:
+    # COCOeval._prepare overwrites 'ignore' with 'iscrowd'.
+    cocoeval = pytest.importorskip("pycocotools.cocoeval")
+    from pycocotools.coco import COCO
+
+    from camrot.metrics.iou3d import iou3d
+
+    rng = np.random.default_rng(7)
+    anns, preds = [], []
+    for img in range(1, 13):
+        for k in range(int(rng.integers(0, 5))):
+            z = float(rng.choice([5.0, 20.0, 50.0])) + rng.uniform(-3, 3)
+            anns.append({"id": len(anns) + 1, "image_id": img, "category_id": int(rng.integers(1, 3)),
+                         "bbox3D_cam": cube(3.0 * k, z)})
+        for a in [a for a in anns if a["image_id"] == img]:
+            for _ in range(int(rng.integers(0, 3))):          # 0-2 detections per gt (duplicates too)
+                c = np.array(a["bbox3D_cam"]) + rng.normal(0, 0.25, 3)
+                preds.append(pred(img, c.tolist(), float(rng.random()), a["category_id"]))
+        for _ in range(int(rng.integers(0, 3))):              # false positives, some at other depths
+            preds.append(pred(img, cube(rng.uniform(-5, 15), rng.uniform(2, 60)), float(rng.random()),
+                              int(rng.integers(1, 3))))
+    gt = {"images": [{"id": i} for i in range(1, 13)], "categories": [{"id": 1, "name": "car"}, {"id": 2, "name": "chair"}],
+          "annotations": anns}
+    ours = evaluate_omni3d(gt, preds)["per_category"]
+
+    def coco(anns_):
+        c = COCO()
+        c.dataset = {"images": gt["images"], "categories": gt["categories"], "annotations": anns_}
+        c.createIndex()
+        return c
+    depth = lambda b: float(np.mean(np.array(b)[:, 2]))      # noqa: E731
+    cg = coco([dict(a, area=depth(a["bbox3D_cam"]), iscrowd=0, bbox=[0, 0, 1, 1]) for a in anns])
+    cd = coco([dict(p, id=i + 1, area=depth(p["bbox3D"]), iscrowd=0, bbox=[0, 0, 1, 1]) for i, p in enumerate(preds)])
+    E = cocoeval.COCOeval(cg, cd, iouType="bbox")
+    E.params.iouThrs = np.linspace(0.05, 0.5, 10)
+    E.params.areaRng = [[0, 1e5], [0, 10], [10, 35], [35, 1e5]]
+    E.params.areaRngLbl = ["all", "near", "medium", "far"]
+    E.params.maxDets = [100]
+
+    def compute_iou(img_id, cat_id):
+        g, d = E._gts[img_id, cat_id], E._dts[img_id, cat_id]
+        if not g or not d:
+            return []
+        d = [d[i] for i in np.argsort([-x["score"] for x in d], kind="mergesort")]
+        return iou3d(np.array([x["bbox3D"] for x in d]), np.array([x["bbox3D_cam"] for x in g]))
+    E.computeIoU = compute_iou
+    E.evaluate()
+    E.accumulate()
+    prec = E.eval["precision"]                                # (T, R, K, A, M)
+    for k, name in enumerate(["car", "chair"]):
+        for a, key in enumerate(["AP3D", "AP3D-near", "AP3D-medium", "AP3D-far"]):
+            p = prec[:, :, k, a, 0]
+            want = 100 * p[p > -1].mean() if (p > -1).any() else float("nan")
+            assert ours[name][key] == pytest.approx(want, abs=1e-9, nan_ok=True), (name, key)
