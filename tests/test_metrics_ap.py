@@ -112,6 +112,11 @@ def test_ignored_gt_and_depth_bins():
     r = evaluate_omni3d(gt, [pred(1, cube(3), 0.95), pred(1, cube(0), 0.9)])
     assert r["per_category"]["car"]["AP3D"] == pytest.approx(100.0)
     assert r["overall"]["gt_count"] == 1
+    # a caller's filter (e.g. truncation) adds ignores
+    gt = gt_doc([(1, cube(0)), (1, cube(3))], extra={1: {"truncation": 0.9}})
+    r = evaluate_omni3d(gt, [pred(1, cube(3), 0.95), pred(1, cube(0), 0.9)],
+                        ignore_fn=lambda a: a.get("truncation", 0.0) > 0.33)
+    assert r["overall"]["AP3D"] == pytest.approx(100.0) and r["overall"]["gt_count"] == 1
     # behind_camera also ignores
     gt = gt_doc([(1, cube(0)), (1, cube(3))], extra={1: {"behind_camera": True}})
     assert evaluate_omni3d(gt, [pred(1, cube(3), 0.95), pred(1, cube(0), 0.9)])["overall"]["AP3D"] == pytest.approx(100)

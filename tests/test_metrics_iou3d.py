@@ -190,9 +190,7 @@ def test_mirrored_corner_order_same_set():
     # corners listed for a left-handed frame (det < 0) describe the same box
     rng = np.random.default_rng(6)
     A, B = random_boxes(rng, 10, 0.5), random_boxes(rng, 10, 0.5)
-    M = np.diag([1.0, 1.0, -1.0])
     Bm = B[:, [4, 5, 6, 7, 0, 1, 2, 3]]                              # z-reversed order: same corners
-    del M
     np.testing.assert_allclose(iou3d(A, Bm), iou3d(A, B), atol=1e-12)
 
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 import json
 from collections import defaultdict
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -101,8 +101,12 @@ def _cat(a: dict[str, Any], id2name: dict[Any, str]) -> str:
 
 def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_THRESHOLDS_3D,
                     depth_bins: dict[str, tuple[float, float]] | None = None, max_dets: int = 100,
-                    convention: AxisConvention = OMNI3D) -> dict[str, Any]:
+                    convention: AxisConvention = OMNI3D,
+                    ignore_fn: Callable[[dict[str, Any]], bool] | None = None) -> dict[str, Any]:
     """Evaluate predictions against an Omni3D-format GT (dicts, or paths to JSON files).
+
+    ``ignore_fn(annotation) -> bool`` marks further gts as ignored (e.g. Omni3D's truncation /
+    visibility filters, which its loader turns into ignore flags), on top of the flags in the file.
 
     Returns a dict with ``per_category`` {name: {"AP3D", "AP3D@15", "AP3D@25", "AP3D@50",
     "AP3D-near", ...}} in percent, ``overall`` (the same keys averaged over categories that have
@@ -138,7 +142,8 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
         groups[(p["image_id"], _cat(p, id2name))][0].append(i)
 
     def gt_ignored(a: dict[str, Any]) -> bool:
-        return bool(a.get("ignore3D", False) or a.get("ignore", False) or a.get("behind_camera", False))
+        return bool(a.get("ignore3D", False) or a.get("ignore", False) or a.get("behind_camera", False)
+                    or (ignore_fn is not None and ignore_fn(a)))
 
     # all (prediction, gt) pairs of all groups in one vectorised call
     pc = np.stack([b["corners"] for b in pboxes]) if pboxes else np.zeros((0, 8, 3))
