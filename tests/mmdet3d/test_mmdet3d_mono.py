@@ -181,3 +181,8 @@ def test_fusion_input_without_lidar2cam(kitti_root, kitti_pkl):
     r.pop('lidar2cam')
     with pytest.raises(ValueError, match="lidar2cam"):
         CameraRotation3D(prob=1.0, seed=0)(r)
+
+
+def test_camera_only_is_refused_for_mono(kitti_root, kitti_pkl):
+    with pytest.raises(ValueError, match="camera-only"):
+        _run(kitti_root, kitti_pkl, 0, rot(mode='camera-only'))

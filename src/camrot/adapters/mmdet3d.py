@@ -310,7 +310,7 @@ class CameraRotation3D(BaseTransform):
         mirror: probability of a chirality-safe horizontal mirror, composed after the rotation.
         mode: LiDAR+RGB only: ``'rig'`` (the paper: points and LiDAR boxes rotate about the camera
             centre, ``lidar2cam`` fixed) or ``'camera-only'`` (only ``lidar2cam`` changes). Mono3D
-            (no points, camera-frame boxes) is always ``'rig'``.
+            (no points, camera-frame boxes) needs ``'rig'``; ``'camera-only'`` is refused there.
         box_mode: what to do with yaw-only boxes that a pitch/roll tilts: ``'keep_yaw'`` (projected
             heading, exact centre and size; error recorded), ``'refit'`` (smallest upright box around
             the rotated corners) or ``'error'`` (raise if the error exceeds ``error_tol`` metres).
@@ -372,6 +372,9 @@ class CameraRotation3D(BaseTransform):
         lidar = "points" in results or isinstance(boxes, LiDARInstance3DBoxes)
         if lidar and "lidar2cam" not in results:
             raise ValueError(f"{type(self).__name__}: LiDAR+RGB input needs results['lidar2cam']")
+        if not lidar and self.mode == "camera-only":
+            raise ValueError(f"{type(self).__name__}(mode='camera-only') needs a second sensor (LiDAR points or "
+                             "LiDAR boxes); mono3D boxes live in the camera frame, so they always move (mode='rig')")
 
         params = self._params()
         record: dict[str, Any] = dict(applied=False, kind="lidar" if lidar else "mono",
