@@ -28,7 +28,8 @@ from typing import Callable
 import torch
 import torch.nn.functional as F
 
-import camrot.torch as ct
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src"))  # runs from a bare checkout
+import camrot.torch as ct  # noqa: E402
 
 try:
     from kornia.geometry.transform import warp_perspective
@@ -60,9 +61,10 @@ def interleaved(fns: dict[str, Callable[[], object]], reps: int, device: torch.d
             {k: statistics.median(v) * 1e3 for k, v in cpu.items()})
 
 
-def make_batch(B: int, device: torch.device, h: int = 480, w: int = 640) -> dict:
+def make_batch(B: int, device: torch.device, h: int = 480, w: int = 640,
+               image_dtype: torch.dtype = torch.float32) -> dict:
     g = torch.Generator().manual_seed(0)
-    img = torch.rand((B, 3, h, w), generator=g).to(device)
+    img = torch.rand((B, 3, h, w), generator=g).to(device=device, dtype=image_dtype)
     depth = (0.5 + 5 * torch.rand((B, 1, h, w), generator=g)).to(device)
     f = 500 + 100 * torch.rand(B, generator=g, dtype=torch.float64)
     K = torch.zeros(B, 3, 3, dtype=torch.float64)
@@ -71,11 +73,13 @@ def make_batch(B: int, device: torch.device, h: int = 480, w: int = 640) -> dict
     return {"image": img, "depth": depth, "K": K.to(torch.float32).to(device)}
 
 
-def bench(B: int, device: torch.device, reps: int, compile_: bool = False) -> dict:
-    batch = make_batch(B, device)
+def bench(B: int, device: torch.device, reps: int, compile_: bool = False,
+          image_dtype: torch.dtype = torch.float32) -> dict:
+    batch = make_batch(B, device, image_dtype=image_dtype)
     aug = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, p=1.0, mirror=0.5, seed=0)
     _, T = aug(batch)
-    grid = T.grid().clone()
+    grid32 = T.grid().clone()
+    grid = grid32.to(batch["image"].dtype)  # a half image batch gets a half grid (grid_sample needs one dtype)
     H = T.H.to(torch.float32).clone()
     img, depth = batch["image"], batch["depth"]
     hw = tuple(img.shape[-2:])
@@ -86,7 +90,7 @@ def bench(B: int, device: torch.device, reps: int, compile_: bool = False) -> di
 
     def bare():
         return (F.grid_sample(img, grid, mode="bilinear", padding_mode="zeros", align_corners=False),
-                F.grid_sample(depth, grid, mode="nearest", padding_mode="zeros", align_corners=False))
+                F.grid_sample(depth, grid32, mode="nearest", padding_mode="zeros", align_corners=False))
 
     def bare_image():
         return F.grid_sample(img, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
@@ -96,7 +100,11 @@ def bench(B: int, device: torch.device, reps: int, compile_: bool = False) -> di
         def kornia_warp():
             return (warp_perspective(img, H, hw, mode="bilinear", align_corners=False),
                     warp_perspective(depth, H, hw, mode="nearest", align_corners=False))
-        fns["kornia"] = kornia_warp
+        try:
+            kornia_warp()
+            fns["kornia"] = kornia_warp
+        except RuntimeError as e:  # e.g. kornia's float16 path on the CPU
+            print(f"       (kornia baseline skipped for {img.dtype} on {device}: {str(e)[:80]})")
     if compile_:
         fns["camrot_compiled"] = torch.compile(camrot_full, dynamic=False)
     ms, cpu_ms = interleaved(fns, reps, device)
