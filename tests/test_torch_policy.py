@@ -152,3 +152,15 @@ def test_arguments_are_validated():
         ct.RandomCameraRotation(seed=1.5)
     with pytest.raises(ValueError, match="needs key"):
         ct.RandomCameraRotation()({"image": torch.zeros(1, 3, 4, 4)})
+
+
+def test_a_returned_transform_stays_valid_after_later_calls(batch):
+    """The policy reuses CPU buffers between calls; a transform it returned must not see them change."""
+    aug = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, mirror=0.5, seed=7)
+    out1, T1 = aug(batch)
+    out2, T2 = aug(batch)
+    assert not torch.equal(T1.R, T2.R)
+    torch.testing.assert_close(T1.warp_image(batch["image"]), out1["image"], atol=0, rtol=0)
+    torch.testing.assert_close(T1.warp_depth(batch["depth"]), out1["depth"], atol=0, rtol=0)
+    assert torch.equal(T1.valid_mask(), out1["valid_mask"])
+    assert not torch.equal(out1["valid_mask"], out2["valid_mask"])
