@@ -409,3 +409,14 @@ def test_bad_inputs_are_refused(nyu):
         ct.rotation(K, (h, w), canvas="valid")
     with pytest.raises(ValueError):
         ct.rotation(K, (h, w), yaw=torch.zeros(3))
+
+
+def test_expand_canvas_of_one_sample_is_the_core_expand_canvas(nyu):
+    h, w = nyu["images"][0].shape[:2]
+    for K, a in zip(nyu["Ks"], nyu["angles"]):
+        T = torch_transform([K], [a], (h, w), "expand")
+        Tc = camrot.rotation(camrot.Camera(K, w, h), *a[:3], canvas="expand")
+        Tc = Tc.then(camrot.mirror(Tc.dst)) if a[3] else Tc
+        assert T.dst_size == (Tc.dst.height, Tc.dst.width)
+        np.testing.assert_allclose(T.K_dst[0].cpu().numpy(), Tc.dst.K, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(T.H[0].cpu().numpy(), Tc.H, atol=1e-9, rtol=1e-12)
