@@ -61,5 +61,11 @@ def matvec(M: Any, x: Any) -> Any:
     """Apply (..., 3, 3) matrices to (..., N, 3) row vectors: x @ M^T."""
     if is_torch(x) or is_torch(M):
         return x @ mT(M)
+    if (M.ndim == 2 and x.ndim == 2 and x.shape[0] >= 256 and x.shape[1] == 3 and M.shape == (3, 3)
+            and x.dtype in (np.float32, np.float64)):
+        # many points, one matrix: OpenCV's transform is ~5x faster than BLAS with k = n = 3
+        import cv2
+
+        return cv2.transform(np.ascontiguousarray(x).reshape(-1, 1, 3), np.asarray(M, np.float64)).reshape(-1, 3)
     # a contiguous M^T keeps numpy on its BLAS path (a transposed view is ~20x slower on 100k points)
     return x @ np.ascontiguousarray(mT(M))

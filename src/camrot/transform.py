@@ -26,10 +26,11 @@ from .geometry.rotations import camera_rotation, is_rotation
 Chirality = Literal["safe", "naive"]
 
 
-def _points(name: str, X: Any, dim: int) -> np.ndarray:
+def _points(name: str, X: Any, dim: int, keep_float32: bool = False) -> np.ndarray:
     if not isinstance(X, (np.ndarray, list, tuple)):
         raise TypeError(f"{name} must be an array of shape (N, {dim}), got {type(X).__name__}")
-    a = np.asarray(X, dtype=np.float64)
+    f32 = keep_float32 and isinstance(X, np.ndarray) and X.dtype == np.float32
+    a = np.asarray(X, dtype=np.float32 if f32 else np.float64)
     if a.ndim != 2 or a.shape[1] != dim:
         raise ValueError(f"{name} must have shape (N, {dim}), got {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -95,7 +96,7 @@ class CameraTransform:
     @property
     def scale(self) -> float | None:
         """s if R = s Q with Q orthogonal (1 for rotations and mirrors), else None."""
-        return linear_parts(self.R)[0]
+        return self._linear_parts[0]
 
     @property
     def dst_size(self) -> tuple[int, int]:
@@ -239,11 +240,18 @@ class CameraTransform:
 
     # -- sparse targets -----------------------------------------------------
     def apply_points(self, X: Any) -> np.ndarray:
-        """Camera-frame points (N, 3) -> (N, 3): ``X' = R X``. Points behind the camera stay valid 3D points."""
-        return update_points(_points("points", X, 3), self.R)
+        """Camera-frame points (N, 3) -> (N, 3): ``X' = R X``. Points behind the camera stay valid 3D points.
+
+        float32 input stays float32 (e.g. LiDAR sweeps); anything else is computed in float64.
+        """
+        return update_points(_points("points", X, 3, keep_float32=True), self.R)
+
+    @cached_property
+    def _linear_parts(self) -> tuple[float | None, np.ndarray]:
+        return linear_parts(self.R)
 
     def _similarity(self) -> tuple[float, np.ndarray]:
-        s, Q = linear_parts(self.R)
+        s, Q = self._linear_parts
         if s is None:
             raise ValueError("a cuboid does not stay a cuboid under a non-similarity linear map (shear or "
                              "non-uniform scale; see the paper's appendix 'Loss of Cuboid Structure'); "

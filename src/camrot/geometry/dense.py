@@ -65,7 +65,7 @@ def linear_parts(A: np.ndarray) -> tuple[float | None, np.ndarray]:
     A = np.asarray(A, dtype=np.float64)
     s = abs(np.linalg.det(A)) ** (1.0 / 3.0)
     Q = A / s
-    if np.allclose(Q @ Q.T, np.eye(3), atol=1e-9):
+    if np.abs(Q @ Q.T - np.eye(3)).max() <= 1e-9:
         return float(s), Q
     return None, A
 
