@@ -7,6 +7,8 @@ Workload: 640x480 RGB float32 images + float32 z-depth, per-sample K, the Omni3D
 
 - camrot: the full policy ``RandomCameraRotation.forward`` (angle sampling, transform build,
   sampling grid, bilinear image, nearest depth with the z' = z / w update, valid mask).
+  All candidates cycle through the same 4 drawn transforms (the policy is re-seeded per call),
+  since grid_sample's speed depends on the warp (mirrors read rows backwards).
 - grid_sample: a bare ``F.grid_sample`` of the image (bilinear) and of the depth (nearest) with a
   precomputed grid (the least any warper must do); also the image alone, for reference.
 - kornia: ``kornia.geometry.warp_perspective`` of the image (bilinear) and the depth (nearest)
@@ -35,6 +37,9 @@ try:
     from kornia.geometry.transform import warp_perspective
 except ImportError:  # pragma: no cover
     warp_perspective = None
+
+
+N_DRAWS = 4  # distinct transforms every candidate cycles through
 
 
 def _sync(device: torch.device) -> None:
@@ -77,29 +82,47 @@ def bench(B: int, device: torch.device, reps: int, compile_: bool = False,
           image_dtype: torch.dtype = torch.float32) -> dict:
     batch = make_batch(B, device, image_dtype=image_dtype)
     aug = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, p=1.0, mirror=0.5, seed=0)
-    _, T = aug(batch)
-    grid32 = T.grid().clone()
-    grid = grid32.to(batch["image"].dtype)  # a half image batch gets a half grid (grid_sample needs one dtype)
-    H = T.H.to(torch.float32).clone()
     img, depth = batch["image"], batch["depth"]
     hw = tuple(img.shape[-2:])
+    # every candidate cycles through the same N_DRAWS transforms (grid_sample's speed depends on the warp):
+    # call k of the policy draws with generator seed k % N_DRAWS, the baselines use that draw's grid / H
+    seeds = [torch.Generator(device=device).manual_seed(j) for j in range(N_DRAWS)]
+    gens = [g.get_state() for g in seeds]
+    Ts = [aug.sample_transform(batch["K"], hw, generator=g) for g in seeds]
+    grids32 = [T.grid().clone() for T in Ts]
+    grids = [g.to(img.dtype) for g in grids32]  # a half image batch gets a half grid (grid_sample needs one dtype)
+    Hs = [T.H.to(torch.float32).clone() for T in Ts]
+    step = {"camrot": 0, "bare": 0, "bare_image": 0, "kornia": 0}
+
+    def nxt(name: str) -> int:
+        k = step[name] % N_DRAWS
+        step[name] += 1
+        return k
+
+    gen = torch.Generator(device=device)
 
     def camrot_full():
-        out, _ = aug(batch)
+        gen.set_state(gens[nxt("camrot")])
+        out, _ = aug(batch, generator=gen)
         return out["image"], out["depth"], out["valid_mask"]
 
     def bare():
-        return (F.grid_sample(img, grid, mode="bilinear", padding_mode="zeros", align_corners=False),
-                F.grid_sample(depth, grid32, mode="nearest", padding_mode="zeros", align_corners=False))
+        k = nxt("bare")
+        return (F.grid_sample(img, grids[k], mode="bilinear", padding_mode="zeros", align_corners=False),
+                F.grid_sample(depth, grids32[k], mode="nearest", padding_mode="zeros", align_corners=False))
 
     def bare_image():
-        return F.grid_sample(img, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+        return F.grid_sample(img, grids[nxt("bare_image")], mode="bilinear", padding_mode="zeros",
+                             align_corners=False)
+
+    if warp_perspective is not None:
+        def kornia_warp():
+            k = nxt("kornia")
+            return (warp_perspective(img, Hs[k], hw, mode="bilinear", align_corners=False),
+                    warp_perspective(depth, Hs[k], hw, mode="nearest", align_corners=False))
 
     fns = {"camrot": camrot_full, "grid_sample": bare, "grid_sample_image": bare_image}
     if warp_perspective is not None:
-        def kornia_warp():
-            return (warp_perspective(img, H, hw, mode="bilinear", align_corners=False),
-                    warp_perspective(depth, H, hw, mode="nearest", align_corners=False))
         try:
             kornia_warp()
             fns["kornia"] = kornia_warp

@@ -231,7 +231,7 @@ class BatchedCameraTransform:
             num = _scratch("num", (2, hd, wd), dtype, self.device)
             gxy = _scratch("gxy", (2, hd, wd), dtype, self.device)
             absg = _scratch("abs", (2, hd, wd), dtype, self.device)
-            inside = _scratch("inside", (2, hd, wd), torch.bool, self.device)
+            slack = _scratch("slack", (hd, wd), dtype, self.device)
             for b in range(B):
                 plane_map(abc[b, 2], wd, hd, dtype, out=wm[b])
                 plane_map(abc[b, :2], wd, hd, dtype, out=num)
@@ -239,8 +239,10 @@ class BatchedCameraTransform:
                 if behind:
                     gxy.clamp_(-_FAR, _FAR).masked_fill_(wm[b] <= 0, -_FAR)
                 torch.complex(gxy[0], gxy[1], out=pairs[b])
-                torch.le(torch.abs(gxy, out=absg), 1.0, out=inside)
-                torch.logical_and(inside[0], inside[1], out=valid[b])
+                # valid: max(|x|, |y|) < 1, as 1 - max clamped at 0 and read as bool (float->bool is fast)
+                torch.abs(gxy, out=absg)
+                torch.maximum(absg[0], absg[1], out=slack)
+                valid[b].copy_(slack.neg_().add_(1.0).clamp_(min=0))
             if dtype == torch.float32:
                 self._cache["valid"] = valid
         self._cache[key] = (grid, wm)
@@ -269,13 +271,13 @@ class BatchedCameraTransform:
     def valid_mask(self) -> torch.Tensor:
         """Bool (B, H', W'): destination pixels whose nearest source pixel exists and whose ray is in front.
 
-        ``|grid| <= 1`` on both axes (the source location lies in [-0.5, W-0.5] x [-0.5, H-0.5],
-        so its nearest pixel exists, up to rounding ties), False where w <= 0.
+        ``|grid| < 1`` on both axes (the source location lies in (-0.5, W-0.5) x (-0.5, H-0.5),
+        so its nearest pixel exists; exact ties on the outer edge count as outside), False where w <= 0.
         """
         if "valid" not in self._cache:
             g = self.grid(torch.float32)
             if "valid" not in self._cache:
-                self._cache["valid"] = (g.detach().abs() <= 1.0).all(-1)
+                self._cache["valid"] = g.detach().abs().amax(-1) < 1.0
         return self._cache["valid"]
 
     def _release(self) -> None:
