@@ -273,8 +273,8 @@ def test_labels_match_core(camrot_data, dtype, tol, canvas):
     pts = pts[(np.abs(uv_all - [w / 2, h / 2]) < [w / 2, h / 2]).all(1)]  # points seen in the frame
     pts = pts[rng.choice(len(pts), 500, replace=False)]
     X2 = T.apply_points(t(pts), torch.ones(3, 500, dtype=torch.bool))
-    uv = Tc0_uv = refs[0].src.project(pts)[0]
-    uv2, vis = T.apply_pixels(t(Tc0_uv))
+    uv = refs[0].src.project(pts)[0]
+    uv2, vis = T.apply_pixels(t(uv))
     g2 = T.apply_gravity(torch.tensor([[0.0, 1.0, 0.0]] * 3, dtype=dtype))
     Rw = np.asarray(im["Rtilt"], dtype=np.float64)
     tw = np.array([0.1, -0.2, 0.3])

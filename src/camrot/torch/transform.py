@@ -20,7 +20,6 @@ are False in :meth:`BatchedCameraTransform.valid_mask`.
 """
 from __future__ import annotations
 
-import math
 import threading
 from typing import Any, Callable, Literal, Sequence
 
