@@ -185,7 +185,7 @@ class CameraTransform:
         # coordinates less precisely, and the float32 path picks the same pixels as every other target
         out = self._warp(a.astype(np.float32) if integer else a, "nearest", fill)
         w = self._w if out.dtype == np.float32 else self._w.astype(out.dtype)
-        out = update(out, w)
+        out = update(out, w, out=out)  # in place: a fresh large array costs page faults on every sample
         if integer:
             info = np.iinfo(a.dtype)
             out = np.clip(np.rint(out), info.min, info.max).astype(a.dtype)
