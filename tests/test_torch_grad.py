@@ -69,3 +69,12 @@ def test_policy_output_backpropagates_to_the_input_batch():
     out, _ = aug({"image": img, "K": _K().float()})
     out["image"].sum().backward()
     assert img.grad is not None and img.grad.abs().sum() > 0
+
+
+def test_angles_that_require_grad_work_under_no_grad():
+    yaw = torch.tensor([6.0, -4.0], dtype=torch.float64, requires_grad=True)
+    with torch.no_grad():
+        T = _T(yaw=yaw)
+        out = T.warp_image(torch.rand(2, 1, H, W, dtype=torch.float64))
+    assert not out.requires_grad
+    torch.testing.assert_close(T.inverse().R, torch.linalg.inv(T.R))

@@ -77,16 +77,23 @@ def _size(name: str, s: Any) -> tuple[int, int]:
     return h, w
 
 
+def _small_on_host(*ts: torch.Tensor) -> bool:
+    """CPU tensors outside autograd: their (B, 3, 3) algebra can run on numpy views of them."""
+    return all(t.device.type == "cpu" and not (t.requires_grad and torch.is_grad_enabled()) for t in ts)
+
+
 def _geometry_dtype(K: torch.Tensor) -> torch.dtype:
     return K.dtype if K.dtype in (torch.float32, torch.float64) else torch.float32
 
 
-def _check_K(K: torch.Tensor) -> None:
-    """SPEC §1 checks on a batch of K (one host sync): finite, upper-triangular, K22 != 0, fx, fy > 0."""
-    ok = (torch.isfinite(K).all((-1, -2)) & (K[..., 2, 2] != 0) & (K[..., 1, 0] == 0) & (K[..., 2, 0] == 0)
+def _check_K(K: Any) -> None:
+    """SPEC §1 checks on a batch of K (numpy, or torch with one host sync): finite, upper-triangular,
+    K22 != 0, fx, fy > 0."""
+    xp = np if isinstance(K, np.ndarray) else torch
+    ok = (xp.isfinite(K).all(-1).all(-1) & (K[..., 2, 2] != 0) & (K[..., 1, 0] == 0) & (K[..., 2, 0] == 0)
           & (K[..., 2, 1] == 0) & (K[..., 0, 0] * K[..., 2, 2] > 0) & (K[..., 1, 1] * K[..., 2, 2] > 0))
     if not bool(ok.all()):
-        bad = int(torch.nonzero(~ok)[0, 0])
+        bad = int(np.flatnonzero(~np.asarray(ok.cpu() if xp is torch else ok))[0])
         raise ValueError(f"K[{bad}] = {K[bad].tolist()} is not a valid intrinsic matrix "
                          "[[fx, s, cx], [0, fy, cy], [0, 0, 1]] with finite entries and fx, fy > 0")
 
@@ -119,9 +126,15 @@ class BatchedCameraTransform:
         self.K_dst = K_dst.to(dtype=dt, device=R.device)
         self.src_size = _size("src_size", src_size)
         self.dst_size = _size("dst_size", dst_size)
-        self.H = homography(self.K_src, self.R, self.K_dst)
-        self.H_inv = homography(self.K_dst, torch.linalg.inv(self.R), self.K_src)
-        self.is_mirror = torch.linalg.det(self.R) < 0
+        if _small_on_host(self.R, self.K_src, self.K_dst):  # same core formulas, on numpy: LAPACK per 3x3 is slow in torch
+            Rn, Ks, Kd = (t.detach().numpy() for t in (self.R, self.K_src, self.K_dst))
+            self.H = torch.from_numpy(homography(Ks, Rn, Kd))
+            self.H_inv = torch.from_numpy(homography(Kd, np.linalg.inv(Rn), Ks))
+            self.is_mirror = torch.from_numpy(np.linalg.det(Rn) < 0)
+        else:
+            self.H = homography(self.K_src, self.R, self.K_dst)
+            self.H_inv = homography(self.K_dst, torch.linalg.inv(self.R), self.K_src)
+            self.is_mirror = torch.linalg.det(self.R) < 0
         self._cache: dict[Any, Any] = {}
         self._use_workspace = False
 
@@ -152,8 +165,9 @@ class BatchedCameraTransform:
 
     def inverse(self) -> "BatchedCameraTransform":
         """The transforms that map the destination cameras back to the sources (point transform R^-1)."""
-        return BatchedCameraTransform(torch.linalg.inv(self.R), self.K_dst, self.K_src, self.dst_size,
-                                      self.src_size)
+        R_inv = (torch.from_numpy(np.linalg.inv(self.R.detach().numpy())) if _small_on_host(self.R)
+                 else torch.linalg.inv(self.R))
+        return BatchedCameraTransform(R_inv, self.K_dst, self.K_src, self.dst_size, self.src_size)
 
     def then(self, other: "BatchedCameraTransform") -> "BatchedCameraTransform":
         """``self`` followed by ``other`` (whose sources are ``self``'s destinations): R = other.R @ self.R."""
@@ -554,21 +568,31 @@ class BatchedCameraTransform:
 
 # -- factories ----------------------------------------------------------------
 
-def _per_sample(name: str, x: Any, B: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    t = torch.as_tensor(x, device=device)
-    t = t.to(dtype) if dtype != torch.bool else t.to(torch.bool)
-    if t.ndim == 0:
-        return t.expand(B)
-    if t.shape != (B,):
+_NP = {torch.float32: np.float32, torch.float64: np.float64, torch.bool: np.bool_}
+
+
+def _per_sample(name: str, x: Any, B: int, dtype: torch.dtype, device: torch.device, host: bool = False) -> Any:
+    """A (B,) array of ``x`` (scalar or (B,)): numpy if ``host``, else a tensor on ``device``."""
+    if host:
+        t = np.asarray(x.detach().numpy() if isinstance(x, torch.Tensor) else x, dtype=_NP[dtype])
+        if t.ndim == 0:
+            return np.full(B, t)
+    else:
+        t = torch.as_tensor(x, device=device)
+        t = t.to(dtype) if dtype != torch.bool else t.to(torch.bool)
+        if t.ndim == 0:
+            return t.expand(B)
+    if tuple(t.shape) != (B,):
         raise ValueError(f"{name} must be a scalar or have shape ({B},), got {tuple(t.shape)}")
     return t
 
 
-def _expand_size(K: torch.Tensor, A: torch.Tensor, src_size: tuple[int, int], max_canvas: float,
+def _expand_size(K: Any, A: Any, src_size: tuple[int, int], max_canvas: float,
                  on_overflow: Overflow) -> tuple[int, int]:
     """Common canvas: the core's ``expand`` canvas of every sample, the largest of each side (host sync)."""
     h, w = src_size
-    Ks, As = K.detach().double().cpu().numpy(), A.detach().double().cpu().numpy()
+    f = lambda a: a.detach().double().cpu().numpy() if isinstance(a, torch.Tensor) else np.asarray(a, np.float64)  # noqa: E731
+    Ks, As = f(K), f(A)
     sizes = [expand_canvas(Camera(Ks[b], w, h), As[b], max_canvas, on_overflow).shape for b in range(len(Ks))]
     return max(s[0] for s in sizes), max(s[1] for s in sizes)
 
@@ -597,17 +621,20 @@ def rotation(K: torch.Tensor, image_size: Sequence[int], yaw: Any = 0.0, pitch: 
                          f"{tuple(K.shape) if isinstance(K, torch.Tensor) else type(K).__name__}")
     src = _size("image_size", image_size)
     dt, dev, B = _geometry_dtype(K), K.device, K.shape[0]
-    K = K.to(dt)
+    if R is not None and (not isinstance(R, torch.Tensor) or R.shape != (B, 3, 3)):
+        raise ValueError(f"R must be a ({B}, 3, 3) tensor")
+    # the (B, 3, 3) algebra runs on numpy for CPU tensors outside autograd: the same core functions, less overhead
+    host = _small_on_host(K, *(v for v in (yaw, pitch, roll, R) if isinstance(v, torch.Tensor)))
+    xp = np if host else torch
+    K = K.detach().numpy().astype(_NP[dt]) if host else K.to(dt)
     if validate:
         _check_K(K)
     K = K / K[:, 2:3, 2:3]
     if R is None:
-        A = camera_rotation(*(_per_sample(n, v, B, dt, dev) for n, v in
+        A = camera_rotation(*(_per_sample(n, v, B, dt, dev, host) for n, v in
                               (("yaw", yaw), ("pitch", pitch), ("roll", roll))), degrees=degrees)
     else:
-        if not isinstance(R, torch.Tensor) or R.shape != (B, 3, 3):
-            raise ValueError(f"R must be a ({B}, 3, 3) tensor")
-        A = R.to(dtype=dt, device=dev)
+        A = R.detach().numpy().astype(_NP[dt]) if host else R.to(dtype=dt, device=dev)
     if isinstance(canvas, str) and canvas == "same":
         dst, K_rot = src, K
     elif isinstance(canvas, str) and canvas == "expand":
@@ -618,10 +645,12 @@ def rotation(K: torch.Tensor, image_size: Sequence[int], yaw: Any = 0.0, pitch: 
     else:
         dst = _size("canvas", canvas)
         K_rot = centred_intrinsics(K, dst[1], dst[0])
-    m = _per_sample("mirror", mirror, B, torch.bool, dev)
+    m = _per_sample("mirror", mirror, B, torch.bool, dev, host)
     M = like(mirror_matrix("horizontal"), A)
-    A = torch.where(m[:, None, None], M @ A, A)
-    K_dst = torch.where(m[:, None, None], mirrored_intrinsics(K_rot, dst[1], dst[0], "horizontal"), K_rot)
+    A = xp.where(m[:, None, None], M @ A, A)
+    K_dst = xp.where(m[:, None, None], mirrored_intrinsics(K_rot, dst[1], dst[0], "horizontal"), K_rot)
+    if host:
+        A, K, K_dst = (torch.from_numpy(np.ascontiguousarray(a, dtype=_NP[dt])) for a in (A, K, K_dst))
     return BatchedCameraTransform(A, K, K_dst, src, dst)
 
 
