@@ -17,6 +17,7 @@ except ImportError as e:  # pragma: no cover - exercised only without torch
     raise ImportError("camrot.torch needs PyTorch: pip install 'camrot[torch]'") from e
 
 from .policy import RandomCameraRotation
-from .transform import TARGETS, BatchedCameraTransform, apply_to_batch, identity, rotation
+from .transform import TARGETS, BatchedCameraTransform, apply_to_batch, identity, release_workspace, rotation
 
-__all__ = ["BatchedCameraTransform", "RandomCameraRotation", "TARGETS", "apply_to_batch", "identity", "rotation"]
+__all__ = ["BatchedCameraTransform", "RandomCameraRotation", "TARGETS", "apply_to_batch", "identity",
+           "release_workspace", "rotation"]
