@@ -237,6 +237,7 @@ def test_pointfusion_point_sample_sees_the_right_colours(kitti_root, kitti_pkl, 
     e_ctrl = np.abs(sample(ref['lidar2img'])[sel] - c_orig).mean()   # calibration not updated
     consistency_report[f"PointFusion point_sample colour flip{p_flip:g}"] = dict(mean_abs=float(e),
                                                                                 control=float(e_ctrl))
-    # PointFusion's own conventions (u*s resize, W-u flip, align_corners=True over W not W-1) cost
-    # about a pixel, so this is looser than the exact colour checks above
+    # PointFusion's own conventions cost up to about a pixel: it normalises u / W with
+    # align_corners=True (it samples at u (W-1)/W; its W - u flip is consistent with that) and mmdet's
+    # resize scales u * s (cv2 resizes about pixel centres). So this is looser than the exact checks.
     assert e < 12.0 and e < 0.3 * e_ctrl, (e, e_ctrl)
