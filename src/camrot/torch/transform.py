@@ -241,20 +241,18 @@ class BatchedCameraTransform:
             grid = torch.view_as_real(pairs)
             wm = self._buffer("w", (B, hd, wd), dtype)
             valid = torch.empty((B, hd, wd), dtype=torch.bool)
-            num = _scratch("num", (2, hd, wd), dtype, self.device)
-            gxy = _scratch("gxy", (2, hd, wd), dtype, self.device)
-            absg = _scratch("abs", (2, hd, wd), dtype, self.device)
+            gxy = _scratch("gxy", (2, hd, wd), dtype, self.device)  # numerators, then grid coordinates, then |.|
             slack = _scratch("slack", (hd, wd), dtype, self.device)
             for b in range(B):
                 plane_map(abc[b, 2], wd, hd, dtype, out=wm[b])
-                plane_map(abc[b, :2], wd, hd, dtype, out=num)
-                torch.div(num, wm[b], out=gxy)
+                plane_map(abc[b, :2], wd, hd, dtype, out=gxy)
+                gxy.div_(wm[b])
                 if behind:
                     gxy.clamp_(-_FAR, _FAR).masked_fill_(wm[b] <= 0, -_FAR)
                 torch.complex(gxy[0], gxy[1], out=pairs[b])
                 # valid: max(|x|, |y|) < 1, as 1 - max clamped at 0 and read as bool (float->bool is fast)
-                torch.abs(gxy, out=absg)
-                torch.maximum(absg[0], absg[1], out=slack)
+                gxy.abs_()
+                torch.maximum(gxy[0], gxy[1], out=slack)
                 valid[b].copy_(slack.neg_().add_(1.0).clamp_(min=0))
             if dtype == torch.float32:
                 self._cache["valid"] = valid
