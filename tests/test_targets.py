@@ -229,3 +229,18 @@ def test_identity_and_flip_fast_paths_copy():
     F = camrot.mirror(CAM)
     np.testing.assert_array_equal(F.warp_depth(d), d[:, ::-1])
     assert F.valid_mask().all()
+
+
+def test_depth_fill_and_float64():
+    T = camrot.rotation(CAM, yaw=6, pitch=-4, roll=3)
+    z = RNG.uniform(1, 8, (240, 320))
+    vm = T.valid_mask()
+    out = T.warp_depth(z.astype(np.float32), fill=-1)
+    assert (out[~vm] == -1).all() and (out[vm] > 0).all()
+    z64 = T.warp_depth(z)
+    assert z64.dtype == np.float64
+    np.testing.assert_allclose(z64[vm], T.warp_depth(z.astype(np.float32))[vm], rtol=1e-6)
+    # float64 keeps float64 precision in the value update
+    idx, ok = _nearest_index(T)
+    ray_back = T.inverse().apply_points(_rays_dst(T)[ok])
+    np.testing.assert_allclose(z64[ok], z.ravel()[idx[ok]] / ray_back[:, 2], rtol=1e-12)

@@ -183,9 +183,12 @@ class CameraTransform:
         integer = np.issubdtype(a.dtype, np.integer)
         # integer maps are sampled as float32: OpenCV's 1-channel 8U/16U nearest path rounds
         # coordinates less precisely, and the float32 path picks the same pixels as every other target
-        out = self._warp(a.astype(np.float32) if integer else a, "nearest", fill)
-        w = self._w if out.dtype == np.float32 else self._w.astype(out.dtype)
+        plain_fill = fill == 0 or fill != fill  # 0 and NaN survive the value update unchanged
+        out = self._warp(a.astype(np.float32) if integer else a, "nearest", fill if plain_fill else 0)
+        w = self._w if out.dtype == np.float32 else w_map(self.H_inv, *self.dst_size, out.dtype)
         out = update(out, w, out=out)  # in place: a fresh large array costs page faults on every sample
+        if not plain_fill:
+            out[~self.valid_mask()] = fill
         if integer:
             info = np.iinfo(a.dtype)
             out = np.clip(np.rint(out), info.min, info.max).astype(a.dtype)

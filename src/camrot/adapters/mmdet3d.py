@@ -35,13 +35,14 @@ What it writes (see docs/mmdet3d.md):
 """
 from __future__ import annotations
 
-import math
-from typing import Any, Literal, Sequence
+from typing import Any, Literal
 
 import numpy as np
 
 from ..geometry.camera import Camera
 from ..geometry.cuboids import cuboid_corners
+from ..geometry.yaw import CAMERA_TO_CANONICAL, BoxMode, yaw_only_fit
+from ..geometry.yaw import R_can as _R_can
 from ..policy import RandomCameraRotation
 from ..transform import CameraTransform, identity, mirror
 
@@ -56,7 +57,6 @@ except ImportError as _e:  # pragma: no cover - exercised only without mmdet3d
                       "see docs/mmdet3d.md or run `nox -s mmdet3d`") from _e
 
 Mode = Literal["rig", "camera-only"]
-BoxMode = Literal["keep_yaw", "refit", "error"]
 
 __all__ = ["CameraRotation3D", "CameraMirror3D", "RECORD_KEY", "flow_matrix", "pixel_meta_matrix",
            "yaw_only_fit"]
@@ -64,7 +64,7 @@ __all__ = ["CameraRotation3D", "CameraMirror3D", "RECORD_KEY", "flow_matrix", "p
 RECORD_KEY = "camrot"
 
 # S maps the mmdet3d camera box frame (x right, y down, z forward) to a canonical up = +z frame.
-_S_CAM = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+_S_CAM = CAMERA_TO_CANONICAL
 
 
 # -- small helpers --------------------------------------------------------------------------------
@@ -166,94 +166,6 @@ def pixel_meta_matrix(results: dict) -> np.ndarray:
 
 
 # -- yaw-only boxes ---------------------------------------------------------------------------------
-
-def _R_can(theta: np.ndarray) -> np.ndarray:
-    """Canonical (up = +z) yaw-only pose in camrot's cuboid axes (x = length, y = down, z = width)."""
-    c, s = np.cos(theta), np.sin(theta)
-    z, o = np.zeros_like(c), np.ones_like(c)
-    return np.stack([np.stack([c, z, -s], -1), np.stack([s, z, c], -1), np.stack([z, -o, z], -1)], -2)
-
-
-def _hull(p: np.ndarray) -> np.ndarray:
-    """Convex hull (monotone chain) of (N, 2) points, counter-clockwise."""
-    pts = sorted(map(tuple, p))
-    if len(pts) <= 2:
-        return np.array(pts)
-
-    def half(seq: list) -> list:
-        out: list = []
-        for q in seq:
-            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (q[1] - out[-2][1])
-                                     - (out[-1][1] - out[-2][1]) * (q[0] - out[-2][0])) <= 0:
-                out.pop()
-            out.append(q)
-        return out
-
-    lower, upper = half(pts), half(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1])
-
-
-def _min_area_rect(p: np.ndarray, theta0: float) -> tuple[float, np.ndarray, float, float]:
-    """Smallest-area rectangle around (N, 2) points: (theta, centre (2,), length, width).
-
-    Of the four equivalent orientations, theta is the one closest to ``theta0`` (length along it).
-    """
-    hull = _hull(p)
-    edges = np.roll(hull, -1, 0) - hull
-    cands = np.arctan2(edges[:, 1], edges[:, 0]) if len(hull) > 1 else np.array([theta0])
-    cands = np.concatenate([[theta0], cands])
-    best = None
-    for th in cands:
-        d = np.array([math.cos(th), math.sin(th)])
-        n = np.array([-d[1], d[0]])
-        a, b = p @ d, p @ n
-        area = (a.max() - a.min()) * (b.max() - b.min())
-        if best is None or area < best[0] - 1e-12:
-            best = (area, th, a, b, d, n)
-    _, th, a, b, d, n = best
-    # choose th + k*pi/2 closest to theta0
-    k = round((theta0 - th) / (math.pi / 2))
-    th_k = th + k * math.pi / 2
-    centre = d * (a.max() + a.min()) / 2 + n * (b.max() + b.min()) / 2
-    ext_d, ext_n = a.max() - a.min(), b.max() - b.min()
-    length, width = (ext_d, ext_n) if k % 2 == 0 else (ext_n, ext_d)
-    return float(th_k), centre, float(length), float(width)
-
-
-def yaw_only_fit(R: np.ndarray, center: np.ndarray, size: np.ndarray, box_mode: BoxMode = "keep_yaw"
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Nearest yaw-only boxes to full-rotation cuboids, in a canonical frame with up = +z.
-
-    Args:
-        R, center, size: (N,3,3), (N,3), (N,3) cuboids in camrot's axes (x = length/heading,
-            y = height pointing down when upright, z = width), canonical frame.
-        box_mode: ``'keep_yaw'``: heading projected on the ground plane, same centre and size;
-            ``'refit'``: the smallest upright box (min-area ground rectangle, full height range)
-            containing the 8 corners; ``'error'`` behaves as ``'keep_yaw'`` (the caller raises).
-    Returns:
-        theta (N,) yaw of the length axis about +z, centre (N,3), size (N,3) as (length, height,
-        width), corner_error (N,) max distance [m] between the exact corners and those of the fit.
-    """
-    n = len(R)
-    theta = np.arctan2(R[:, 1, 0], R[:, 0, 0]) if n else np.zeros(0)
-    c_out, s_out = center.copy(), size.copy()
-    if box_mode == "refit":
-        corners = cuboid_corners(R, center, size)
-        for i in range(n):
-            th, cxy, length, width = _min_area_rect(corners[i, :, :2], float(theta[i]))
-            z = corners[i, :, 2]
-            theta[i] = th
-            c_out[i] = [cxy[0], cxy[1], (z.max() + z.min()) / 2]
-            s_out[i] = [length, z.max() - z.min(), width]
-    elif box_mode not in ("keep_yaw", "error"):
-        raise ValueError(f"box_mode must be 'keep_yaw', 'refit' or 'error', got {box_mode!r}")
-    if n == 0:
-        return theta, c_out, s_out, np.zeros(0)
-    exact = cuboid_corners(R, center, size)
-    fit = cuboid_corners(_R_can(theta), c_out, s_out)
-    err = np.linalg.norm(exact - fit, axis=-1).max(-1)
-    return theta, c_out, s_out, err
-
 
 def _boxes_to_canonical(boxes: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """mmdet3d boxes -> (M (3,3) frame -> canonical, R_can (N,3,3), centre_can (N,3), size (N,3))."""

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..geometry.camera import Camera
 from ..geometry.rotations import rot_y
+from ..geometry.yaw import yaw_only_fit_camera
 from .files import atomic_write  # noqa: F401  (re-exported)
 
 PathLike = str | os.PathLike
@@ -134,28 +135,26 @@ def objects_to_cuboids(objs: list[KittiObject]) -> dict[str, np.ndarray]:
 
 
 def cuboids_to_objects(objs: list[KittiObject], R: np.ndarray, center: np.ndarray, size: np.ndarray,
-                       boxes2d: np.ndarray | None = None) -> tuple[list[KittiObject], np.ndarray]:
+                       boxes2d: np.ndarray | None = None, box_mode: str = "keep_yaw"
+                       ) -> tuple[list[KittiObject], np.ndarray]:
     """Write rectified-frame cuboids back into KITTI labels (yaw-only).
 
-    The yaw is taken from the object x axis projected on the x-z plane. Returns the labels and
-    the per-object max corner displacement [m] that the yaw-only box introduces (0 for pure yaw).
+    ``box_mode``: ``'keep_yaw'`` (heading projected on the ground, same centre and size) or
+    ``'refit'`` (smallest upright box around the corners), see :mod:`camrot.geometry.yaw`.
+    Returns the labels and the per-object max corner displacement [m] that the yaw-only box
+    introduces (0 for a pure yaw).
     """
-    from ..geometry.cuboids import cuboid_corners
-
-    out, err = [], np.zeros(len(objs))
+    ry, c, s, err = yaw_only_fit_camera(np.asarray(R, float), np.asarray(center, float),
+                                        np.asarray(size, float), box_mode)
+    out = []
     for i, o in enumerate(objs):
-        x = R[i][:, 0]
-        ry = float(np.arctan2(-x[2], x[0]))
-        l, h, w = size[i]
-        loc = center[i] + np.array([0.0, h / 2, 0.0])
-        upright = cuboid_corners(rot_y(np.array([ry])), center[i][None], size[i][None])[0]
-        err[i] = float(np.linalg.norm(upright - cuboid_corners(R[i][None], center[i][None], size[i][None])[0],
-                                      axis=1).max())
-        alpha = ry - float(np.arctan2(loc[0], loc[2]))
+        l, h, w = s[i]
+        loc = c[i] + np.array([0.0, h / 2, 0.0])
+        alpha = float(ry[i]) - float(np.arctan2(loc[0], loc[2]))
         alpha = (alpha + np.pi) % (2 * np.pi) - np.pi
         bbox = o.bbox if boxes2d is None else boxes2d[i]
         out.append(KittiObject(o.type, o.truncated, o.occluded, alpha, np.asarray(bbox, float),
-                               np.array([h, w, l]), loc, ry, o.score))
+                               np.array([h, w, l]), loc, float(ry[i]), o.score))
     return out, err
 
 
