@@ -17,8 +17,7 @@ from .backends import opencv as cvb
 from .geometry.camera import Camera, _as_matrix
 from .geometry.canvas import CanvasPolicy, Overflow, make_canvas
 from .geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners
-from .geometry.dense import (linear_parts, range_factor, update_depth, update_disparity, update_normals,
-                             update_points, w_map)
+from .geometry.dense import linear_parts, range_factor, update_depth, update_disparity, update_normals, update_points
 from .geometry.homography import apply_homography, homography
 from .geometry.mirrors import MirrorAxis, chirality_fix, corner_permutation, mirror_matrix, mirrored_camera
 from .geometry.rotations import camera_rotation, is_rotation
@@ -33,17 +32,24 @@ def _points(name: str, X: Any, dim: int, keep_float32: bool = False) -> np.ndarr
     a = np.asarray(X, dtype=np.float32 if f32 else np.float64)
     if a.ndim != 2 or a.shape[1] != dim:
         raise ValueError(f"{name} must have shape (N, {dim}), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite")
+    _check_finite(name, a)
     return a
+
+
+def _check_finite(name: str, a: np.ndarray) -> None:
+    # a NaN or inf anywhere makes the sum non-finite: one fast reduction instead of a full mask;
+    # a huge finite array can overflow the sum, so confirm element-wise before refusing
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = float(a.sum(dtype=np.float64))
+    if not math.isfinite(total) and not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite")
 
 
 def _stack(name: str, X: Any, shape: tuple[int, ...]) -> np.ndarray:
     a = np.asarray(X, dtype=np.float64)
     if a.ndim != len(shape) + 1 or a.shape[1:] != shape:
         raise ValueError(f"{name} must have shape (N, {', '.join(map(str, shape))}), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite")
+    _check_finite(name, a)
     return a
 
 
@@ -172,10 +178,6 @@ class CameraTransform:
         """Semantic / instance ids (H, W), nearest; labels are never blended. Pass an ignore id as ``fill``."""
         return self._warp(self._check_dense("segmentation", seg), "nearest", fill)
 
-    @cached_property
-    def _w(self) -> np.ndarray:
-        return w_map(self.H_inv, *self.dst_size)
-
     def _valued(self, name: str, a: np.ndarray, update: Any, fill: Any) -> np.ndarray:
         a = self._check_dense(name, a)
         if self._flip is not None and not self._flip:
@@ -185,8 +187,7 @@ class CameraTransform:
         # coordinates less precisely, and the float32 path picks the same pixels as every other target
         plain_fill = fill == 0 or fill != fill  # 0 and NaN survive the value update unchanged
         out = self._warp(a.astype(np.float32) if integer else a, "nearest", fill if plain_fill else 0)
-        w = self._w if out.dtype == np.float32 else w_map(self.H_inv, *self.dst_size, out.dtype)
-        out = update(out, w, out=out)  # in place: a fresh large array costs page faults on every sample
+        cvb.update_by_w(out, self.H_inv, update)  # in place, in row blocks
         if not plain_fill:
             out[~self.valid_mask()] = fill
         if integer:
@@ -356,7 +357,7 @@ class CameraTransform:
                                  _stack("size", size, (3,)))
         boxes, front = clipped_projection_boxes(self.dst.K, corners, near)
         if clip:
-            boxes = np.where(front[:, None], clip_boxes(np.nan_to_num(boxes), *self.dst_size), np.nan)
+            boxes = clip_boxes(boxes, *self.dst_size)  # NaN (all behind) stays NaN
         return boxes, front
 
 

@@ -11,7 +11,8 @@ from typing import Any, Literal
 import cv2
 import numpy as np
 
-from ..geometry.dense import w_map
+from ..geometry.dense import plane_parts, w_map
+from ..geometry.homography import w_plane
 
 Interpolation = Literal["nearest", "bilinear", "bicubic"]
 _FLAGS = {"nearest": cv2.INTER_NEAREST, "bilinear": cv2.INTER_LINEAR, "bicubic": cv2.INTER_CUBIC}
@@ -167,3 +168,24 @@ def footprint_mask(H: np.ndarray, H_inv: np.ndarray, src_size: tuple[int, int],
     if behind is not None:
         m &= ~behind
     return m
+
+
+def update_by_w(out: np.ndarray, H_inv: np.ndarray, update: Any, block: int = 65536) -> np.ndarray:
+    """Apply a per-pixel value rule ``update(values, w, out=values)`` in place over a canvas.
+
+    ``w`` is the plane of :func:`camrot.geometry.homography.w_plane`, summed from its separable
+    parts in row blocks of about ``block`` pixels into one small reused buffer: a full-canvas
+    temporary would cost a fresh, page-faulted allocation per sample. ``out`` (H', W') float.
+    """
+    h, w = out.shape[:2]
+    v, u = plane_parts(w_plane(np.asarray(H_inv, np.float64)), w, h, out.dtype)
+    # v + u as the rank-2 product [v, 1] @ [1; u]: the same rounding, but BLAS-fast (a broadcast add is 3x slower)
+    left = np.concatenate([v, np.ones_like(v)], 1)
+    right = np.concatenate([np.ones_like(u), u], 0)
+    rows = max(1, min(h, block // max(w, 1)))
+    buf = np.empty((rows, w), out.dtype)
+    for r0 in range(0, h, rows):
+        r1 = min(h, r0 + rows)
+        plane = np.matmul(left[r0:r1], right, out=buf[:r1 - r0])
+        update(out[r0:r1], plane, out=out[r0:r1])
+    return out

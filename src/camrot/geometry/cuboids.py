@@ -60,6 +60,11 @@ def clipped_projection_boxes(K: Any, corners: Any, near: float = 0.05) -> tuple[
         in_front (N,) bool: some part of the cuboid lies in front of the plane.
     """
     c = np.asarray(corners, dtype=np.float64)
+    K = np.asarray(K, dtype=np.float64)
+    if c[..., 2].min(initial=np.inf) >= near:  # every corner in front: no clipping needed
+        p = c @ K.T
+        uv = p[..., :2] / p[..., 2:3]
+        return np.concatenate([uv.min(1), uv.max(1)], 1), np.ones(len(c), bool)
     a, b = c[:, EDGES[:, 0]], c[:, EDGES[:, 1]]  # (N, 12, 3)
     za, zb = a[..., 2:3], b[..., 2:3]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -70,7 +75,7 @@ def clipped_projection_boxes(K: Any, corners: Any, near: float = 0.05) -> tuple[
     ok = pts[..., 2] >= near - 1e-12
     crossing = ((za - near) * (zb - near) <= 0)[..., 0]
     ok[:, 24:] &= crossing
-    p = pts @ np.asarray(K, dtype=np.float64).T
+    p = pts @ K.T
     with np.errstate(divide="ignore", invalid="ignore"):
         uv = p[..., :2] / p[..., 2:3]
     uv = np.where(ok[..., None], uv, np.nan)

@@ -15,13 +15,11 @@ from .._xp import is_torch, like, matvec, mT, namespace
 from .homography import w_plane
 
 
-def plane_map(abc: Any, width: int, height: int, dtype: Any = np.float32, out: Any = None) -> Any:
-    """Affine planes ``a u' + b v' + c`` over the pixel centres of a width x height canvas.
+def plane_parts(abc: Any, width: int, height: int, dtype: Any = np.float32) -> tuple[Any, Any]:
+    """The two separable parts of the plane ``a u' + b v' + c``: ``(b v' (..., height, 1), a u' + c (..., 1, width))``.
 
-    ``abc`` (..., 3) -> (..., height, width). ``a u' + c`` and ``b v'`` are evaluated in float64
-    and cast to ``dtype`` before the sum. numpy or torch (a torch ``dtype`` for torch input;
-    a numpy dtype is mapped to the torch one); torch input stays on its device and differentiable.
-    ``out``: an optional array of the result's shape and dtype to write into (no autograd).
+    Each part is evaluated in float64 and cast to ``dtype``; their sum is :func:`plane_map`.
+    numpy or torch (a torch ``dtype`` for torch input; a numpy dtype is mapped to the torch one).
     """
     if is_torch(abc):
         torch = namespace(abc)
@@ -34,9 +32,20 @@ def plane_map(abc: Any, width: int, height: int, dtype: Any = np.float32, out: A
     a, b, c = abc64[..., 0:1], abc64[..., 1:2], abc64[..., 2:3]
     u = cast(a * like(np.arange(width, dtype=np.float64), abc64) + c)
     v = cast(b * like(np.arange(height, dtype=np.float64), abc64))
+    return v[..., :, None], u[..., None, :]
+
+
+def plane_map(abc: Any, width: int, height: int, dtype: Any = np.float32, out: Any = None) -> Any:
+    """Affine planes ``a u' + b v' + c`` over the pixel centres of a width x height canvas.
+
+    ``abc`` (..., 3) -> (..., height, width), the sum of :func:`plane_parts`; torch input stays on
+    its device and differentiable. ``out``: an optional array of the result's shape and dtype to
+    write into (no autograd).
+    """
+    v, u = plane_parts(abc, width, height, dtype)
     if out is None:
-        return v[..., :, None] + u[..., None, :]
-    return namespace(abc).add(v[..., :, None], u[..., None, :], out=out)
+        return v + u
+    return namespace(abc).add(v, u, out=out)
 
 
 def w_map(H_inv: Any, width: int, height: int, dtype: Any = np.float32, out: Any = None) -> Any:
