@@ -48,4 +48,6 @@ def mmdet3d(session: nox.Session) -> None:
     session.install("-e", ".", *TEST_DEPS, *PINS)
     session.run("python", "-c", "import mmcv, mmcv.ops, mmdet, mmdet3d; "
                 "print('mmcv', mmcv.__version__, 'mmdet', mmdet.__version__, 'mmdet3d', mmdet3d.__version__)")
-    session.run("python", "-m", "pytest", "-q", "-p", "no:cacheprovider", "tests/mmdet3d", *session.posargs)
+    # the mmdet3d suite, plus the depth adapter inside real mmcv 2.x transform pipelines
+    session.run("python", "-m", "pytest", "-q", "-p", "no:cacheprovider", "tests/mmdet3d",
+                "tests/test_depth_adapter.py", *session.posargs)
