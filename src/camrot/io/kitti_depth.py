@@ -8,13 +8,12 @@ is made (projected LiDAR, nearest return per pixel).
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from ..geometry.camera import Camera
+from .frames import RGBDFrame
 from .kitti import atomic_write, camera2, lidar_to_rect, read_image
 
 PathLike = str | os.PathLike
@@ -59,17 +58,7 @@ def lidar_depth_map(points_lidar: np.ndarray, calib: dict[str, np.ndarray], widt
     return out
 
 
-@dataclass
-class KittiDepthFrame:
-    """RGB uint8 (H, W, 3), depth float32 metres (H, W) in camera 2's frame, camera 2."""
-    image: np.ndarray
-    depth: np.ndarray
-    camera: Camera
-    name: str = ""
-
-    @property
-    def K(self) -> np.ndarray:
-        return self.camera.K
+KittiDepthFrame = RGBDFrame  # RGB uint8 (H, W, 3), depth float32 metres (H, W) in camera 2's frame, camera 2.
 
 
 def read_projections(path: PathLike) -> dict[str, np.ndarray]:

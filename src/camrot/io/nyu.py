@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from ..geometry.camera import Camera
+from .frames import RGBDFrame
 from .kitti import read_image
 
 PathLike = str | os.PathLike
@@ -43,17 +43,7 @@ def read_depth(path: PathLike, depth_scale: float = 1000.0) -> np.ndarray:
     return (raw.astype(np.float32) / np.float32(depth_scale)).astype(np.float32)
 
 
-@dataclass
-class NYUFrame:
-    """RGB uint8 (H, W, 3), depth float32 metres (H, W), and the camera."""
-    image: np.ndarray
-    depth: np.ndarray
-    camera: Camera
-    name: str = ""
-
-    @property
-    def K(self) -> np.ndarray:
-        return self.camera.K
+NYUFrame = RGBDFrame  # RGB uint8 (H, W, 3), depth float32 metres (H, W), and the camera.
 
 
 def read_annotations(path: PathLike) -> list[dict]:
