@@ -51,3 +51,14 @@ def mmdet3d(session: nox.Session) -> None:
     # the mmdet3d suite, plus the depth adapter inside real mmcv 2.x transform pipelines
     session.run("python", "-m", "pytest", "-q", "-p", "no:cacheprovider", "tests/mmdet3d",
                 "tests/test_depth_adapter.py", *session.posargs)
+
+
+@nox.session(python="3.11", venv_backend="venv")
+def numpy1(session: nox.Session) -> None:
+    """The core test suite on numpy 1.26 and OpenCV 4.x (the core supports numpy 1.26 and 2.x)."""
+    session.env.setdefault("PIP_DISABLE_PIP_VERSION_CHECK", "1")
+    session.install(TORCH)
+    session.install("-e", ".[test,ray]", "numpy>=1.26,<2", "opencv-python-headless>=4.8,<5")
+    session.run("python", "-c", "import numpy, cv2; print('numpy', numpy.__version__, 'opencv', cv2.__version__)")
+    session.run("python", "-m", "pytest", "-q", "-p", "no:cacheprovider", "tests", "--ignore=tests/mmdet3d",
+                *session.posargs)

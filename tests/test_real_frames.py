@@ -70,7 +70,17 @@ def test_kitti_lidar_projects_through_the_homography(kitti_frame, angles, mirror
     src, _ = T.inverse().apply_pixels(p)
     inside = (src[:, 0] >= 0) & (src[:, 0] <= cam.width - 1) & (src[:, 1] >= 0) & (src[:, 1] <= cam.height - 1)
     diff = np.abs(warped[ys[pick], xs[pick]].astype(np.float64) - _bilinear(img, src))[inside]
-    assert diff.max() <= 3.0, diff.max()  # OpenCV interpolates on a 1/32-px grid
+    # OpenCV samples on a 1/32-px grid (position error <= 1/64 px per axis) and rounds to uint8:
+    # the error is bounded by the local intensity step times 1/64, plus rounding
+    s = src[inside]
+    x0, y0 = np.floor(s[:, 0]).astype(int), np.floor(s[:, 1]).astype(int)
+    x1, y1 = np.minimum(x0 + 1, cam.width - 1), np.minimum(y0 + 1, cam.height - 1)
+    I = img.astype(np.float64)
+    gx = np.maximum(np.abs(I[y0, x1] - I[y0, x0]), np.abs(I[y1, x1] - I[y1, x0]))
+    gy = np.maximum(np.abs(I[y1, x0] - I[y0, x0]), np.abs(I[y1, x1] - I[y0, x1]))
+    bound = 1.0 + (gx + gy) / 64 * 1.05
+    assert np.all(diff <= bound), (diff - bound).max()
+    assert np.median(diff) <= 0.5
 
 
 def test_kitti_wrong_optical_centre_is_detectable(kitti_frame):

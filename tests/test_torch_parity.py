@@ -25,6 +25,13 @@ from camrot.io.nyu import load_frame  # noqa: E402
 from camrot.io.omni3d import cuboid_arrays, read_omni3d  # noqa: E402
 
 DEVICE = os.environ.get("CAMROT_TEST_DEVICE", "cpu")
+# OpenCV 5 samples float and uint8 bilinear/bicubic at exact positions; OpenCV 4.x (the mmdet3d
+# env pins 4.11) quantises them to 1/32 px, i.e. up to 1/64 px off. The tolerances hold for
+# OpenCV 5; under 4.x the position tolerance widens by that 1/64 px and uint8 by what it costs.
+CV5 = int(cv2.__version__.split(".")[0]) >= 5
+CV_POS_TOL = 1e-3 if CV5 else 1 / 64 + 1e-3
+CV_U8_TOL = 1 if CV5 else 6
+CV_F32_TOL = 0.05 if CV5 else 8.0
 if DEVICE != "cpu" and not torch.cuda.is_available():
     pytest.skip(f"CAMROT_TEST_DEVICE={DEVICE} but no GPU", allow_module_level=True)
 
@@ -143,8 +150,8 @@ def test_K_H_and_sampling_locations_match_core(nyu, canvas):
         assert np.abs(v - p[..., 1] / p[..., 2])[b][ok].max() < 1e-3
         # OpenCV's own sampling positions: bilinear warps of coordinate ramps
         inner = interior(ok)
-        assert np.abs(Tc.warp_image(ramp_u) - tu[b])[inner].max() < 1e-3
-        assert np.abs(Tc.warp_image(ramp_v) - tv[b])[inner].max() < 1e-3
+        assert np.abs(Tc.warp_image(ramp_u) - tu[b])[inner].max() < CV_POS_TOL
+        assert np.abs(Tc.warp_image(ramp_v) - tv[b])[inner].max() < CV_POS_TOL
 
 
 @pytest.mark.parametrize("canvas", CANVASES)
@@ -161,7 +168,7 @@ def test_uint8_images_match_opencv(nyu, canvas, interpolation):
         vm = Tc.valid_mask()
         assert not ((vm ^ valid[b]) & ~edge_band(vm)).any()
         d = np.abs(out[b].permute(1, 2, 0).cpu().numpy().astype(int) - ref.astype(int)).max(-1)
-        assert d[interior(vm)].max() <= 1
+        assert d[interior(vm)].max() <= CV_U8_TOL
         band = edge_band(valid[b], 1 if interpolation == "bilinear" else 2)  # bicubic taps reach 2 px
         assert (out[b].cpu().numpy()[:, ~valid[b] & ~band] == 0).all()  # fill outside the footprint
 
@@ -364,7 +371,7 @@ def test_fill_blends_like_opencv_constant_border(nyu):
     out = T.warp_image(x, fill=100.0).permute(0, 2, 3, 1).cpu().numpy()
     for b, Tc in enumerate(refs):
         ref = Tc.warp_image(nyu["images"][b].astype(np.float32), fill=100.0)
-        assert np.abs(out[b] - ref).max() < 0.05  # border blend included (float32 weights near the edge)
+        assert np.abs(out[b] - ref).max() < CV_F32_TOL  # border blend included (float32 weights near the edge)
 
 
 def test_identity_and_pure_mirror_are_exact(nyu):
