@@ -1,8 +1,10 @@
-"""The RGB-D frame returned by the depth loaders (NYU, KITTI depth)."""
+"""The RGB-D frame and the uint16 depth PNG reader shared by the depth loaders (NYU, KITTI depth)."""
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from ..geometry.camera import Camera
@@ -19,3 +21,13 @@ class RGBDFrame:
     @property
     def K(self) -> np.ndarray:
         return self.camera.K
+
+
+def read_uint16_depth(path: str | os.PathLike, depth_scale: float) -> np.ndarray:
+    """uint16 depth PNG -> (H, W) float32 metres (value / depth_scale), 0 = invalid."""
+    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if raw is None:
+        raise FileNotFoundError(f"cannot read depth {path}")
+    if raw.dtype != np.uint16 or raw.ndim != 2:
+        raise ValueError(f"{path}: expected a single-channel uint16 PNG, got {raw.dtype} {raw.shape}")
+    return (raw.astype(np.float32) / np.float32(depth_scale)).astype(np.float32)

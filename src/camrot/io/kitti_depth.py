@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .frames import RGBDFrame
+from .frames import RGBDFrame, read_uint16_depth
 from .kitti import atomic_write, camera2, lidar_to_rect, read_image
 
 PathLike = str | os.PathLike
@@ -22,12 +22,7 @@ KITTI_DEPTH_SCALE = 256.0
 
 def read_depth(path: PathLike) -> np.ndarray:
     """KITTI uint16 depth PNG -> (H, W) float32 metres (value / 256), 0 = invalid."""
-    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if raw is None:
-        raise FileNotFoundError(f"cannot read depth {path}")
-    if raw.dtype != np.uint16 or raw.ndim != 2:
-        raise ValueError(f"{path}: expected a single-channel uint16 PNG, got {raw.dtype} {raw.shape}")
-    return (raw.astype(np.float32) / np.float32(KITTI_DEPTH_SCALE)).astype(np.float32)
+    return read_uint16_depth(path, KITTI_DEPTH_SCALE)
 
 
 def write_depth(path: PathLike, depth_m: np.ndarray) -> None:

@@ -11,11 +11,10 @@ import json
 import os
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from ..geometry.camera import Camera
-from .frames import RGBDFrame
+from .frames import RGBDFrame, read_uint16_depth
 from .kitti import read_image
 
 PathLike = str | os.PathLike
@@ -35,12 +34,7 @@ def nyu_camera(cam_in: tuple[float, float, float, float] = NYU_CAM_IN, width: in
 
 def read_depth(path: PathLike, depth_scale: float = 1000.0) -> np.ndarray:
     """uint16 depth PNG -> (H, W) float32 metres (value / depth_scale), 0 = invalid."""
-    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if raw is None:
-        raise FileNotFoundError(f"cannot read depth {path}")
-    if raw.dtype != np.uint16 or raw.ndim != 2:
-        raise ValueError(f"{path}: expected a single-channel uint16 PNG, got {raw.dtype} {raw.shape}")
-    return (raw.astype(np.float32) / np.float32(depth_scale)).astype(np.float32)
+    return read_uint16_depth(path, depth_scale)
 
 
 NYUFrame = RGBDFrame  # RGB uint8 (H, W, 3), depth float32 metres (H, W), and the camera.
