@@ -19,7 +19,6 @@ import numpy as np
 from ..geometry.camera import Camera
 from ..geometry.rotations import rot_y
 from ..geometry.yaw import yaw_only_fit_camera
-from .files import atomic_write  # noqa: F401  (re-exported)
 
 PathLike = str | os.PathLike
 

@@ -14,7 +14,8 @@ import cv2
 import numpy as np
 
 from .frames import RGBDFrame, read_uint16_depth
-from .kitti import atomic_write, camera2, lidar_to_rect, read_image
+from .files import atomic_write
+from .kitti import camera2, lidar_to_rect, read_image
 
 PathLike = str | os.PathLike
 KITTI_DEPTH_SCALE = 256.0

@@ -29,7 +29,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from .kitti import KittiObject, list_frames, read_calib, read_image, read_labels, read_velodyne
-from .kitti import PathLike, atomic_write
+from .files import atomic_write
+from .kitti import PathLike
 
 #: mmdet3d 1.x KITTI label ids (``KittiDataset.METAINFO`` order plus the full KITTI label set).
 CATEGORIES = {"Pedestrian": 0, "Cyclist": 1, "Car": 2, "Van": 3, "Truck": 4, "Person_sitting": 5,

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..geometry.camera import Camera
 from ..geometry.cuboids import omni3d_extent
-from .kitti import atomic_write
+from .files import atomic_write
 
 PathLike = str | os.PathLike
 
