@@ -72,3 +72,12 @@ def test_smoke_config(kitti_root, kitti_pkl):
         assert s.metainfo["camrot"]["applied"]
         assert out["inputs"]["img"].shape[1:] == (384, 1280)
         assert np.isfinite(np.asarray(s.gt_instances_3d.depths)).all()
+
+
+@pytest.mark.parametrize("name", ["mvxnet_kitti-3d-3class_3drot.py", "smoke_kitti-mono3d_3drot.py"])
+def test_config_meta_keys_are_the_default_plus_camrot(name):
+    from camrot.adapters.mmdet3d import META_KEYS
+
+    cfg = Config.fromfile(str(CONFIGS / name))
+    packs = _find(_inner(cfg.train_dataloader.dataset).pipeline, "Pack3DDetInputs")
+    assert packs and all(tuple(p["meta_keys"]) == META_KEYS for p in packs)

@@ -58,10 +58,23 @@ except ImportError as _e:  # pragma: no cover - exercised only without mmdet3d
 
 Mode = Literal["rig", "camera-only"]
 
-__all__ = ["CameraRotation3D", "CameraMirror3D", "RECORD_KEY", "flow_matrix", "pixel_meta_matrix",
+__all__ = ["CameraRotation3D", "CameraMirror3D", "META_KEYS", "RECORD_KEY", "flow_matrix", "pixel_meta_matrix",
            "yaw_only_fit"]
 
 RECORD_KEY = "camrot"
+
+
+def _pack_meta_keys() -> tuple[str, ...]:
+    import inspect
+
+    from mmdet3d.datasets.transforms import Pack3DDetInputs
+
+    return tuple(inspect.signature(Pack3DDetInputs.__init__).parameters["meta_keys"].default)
+
+
+#: ``Pack3DDetInputs``' default meta_keys plus the 3DRot record; the recipes in configs/mmdet3d
+#: spell out this tuple (old-style configs cannot import it) and a test keeps them equal.
+META_KEYS: tuple[str, ...] = _pack_meta_keys() + (RECORD_KEY,)
 
 # S maps the mmdet3d camera box frame (x right, y down, z forward) to a canonical up = +z frame.
 _S_CAM = CAMERA_TO_CANONICAL
