@@ -1,9 +1,8 @@
 """Dataset access shared by ``camrot demo``, ``check`` and ``augment``: KITTI, Omni3D JSON, NYU.
 
 A dataset is a list of keys plus ``load(key) -> Sample``, everything expressed in the camera's
-own frame (origin at the optical centre). KITTI goes through :mod:`camrot.io.kitti`. Omni3D and
-Omni3D goes through :mod:`camrot.io.omni3d`; NYU parses nyu_annotations.json here and reads depth
-with :mod:`camrot.io.nyu` when it is installed.
+own frame (origin at the optical centre). KITTI goes through :mod:`camrot.io.kitti`,
+Omni3D through :mod:`camrot.io.omni3d` and NYU through :mod:`camrot.io.nyu`.
 """
 from __future__ import annotations
 
@@ -17,7 +16,7 @@ import numpy as np
 
 from ..geometry.camera import Camera
 from ..geometry.cuboids import cuboid_corners
-from ..io import kitti
+from ..io import kitti, nyu
 
 FORMATS = ("kitti", "omni3d", "nyu")
 BUNDLED = Path(__file__).resolve().parents[1] / "data"
@@ -144,13 +143,6 @@ class Omni3DDataset:
 
 # -- NYU --------------------------------------------------------------------------
 
-def _read_depth_png(path: Path, depth_scale: float) -> np.ndarray:
-    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if raw is None:
-        raise FileNotFoundError(f"cannot read depth {path}")
-    return raw.astype(np.float32) / np.float32(depth_scale)
-
-
 class NYUDataset:
     fmt = "nyu"
 
@@ -159,22 +151,14 @@ class NYUDataset:
         self.index = p if p.is_file() else p / "nyu_annotations.json"
         if not self.index.exists():
             raise FileNotFoundError(f"{path}: no nyu_annotations.json found")
-        self.root = self.index.parent
-        self.files = json.loads(self.index.read_text())["files"]
+        self.files = nyu.read_annotations(self.index)
         self.keys = [Path(f["rgb"]).stem for f in self.files]
-        self.by_key = dict(zip(self.keys, self.files))
+        self.by_key = {k: i for i, k in enumerate(self.keys)}
 
     def load(self, key: str) -> Sample:
-        f = self.by_key[key]
-        img = read_rgb(self.root / f["rgb"])
-        fx, fy, cx, cy = f["cam_in"]
-        cam = Camera.from_fxfycxcy(fx, fy, cx, cy, img.shape[1], img.shape[0])
-        try:  # camrot.io.nyu when it exists
-            from ..io.nyu import read_depth
-        except ImportError:
-            read_depth = _read_depth_png
-        depth = read_depth(self.root / f["depth"], float(f.get("depth_scale", 1000.0)))
-        return Sample(key, img, cam, None, [], None, "", None, None, None, depth, f)
+        i = self.by_key[key]
+        f = nyu.load_frame(self.index, i)
+        return Sample(key, f.image, f.camera, None, [], None, "", None, None, None, f.depth, self.files[i])
 
 
 def detect_format(path: str | Path) -> str:
