@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from ..geometry.dense import plane_parts, w_map
-from ..geometry.homography import w_plane
+from ..geometry.homography import apply_homography, w_plane
 
 Interpolation = Literal["nearest", "bilinear", "bicubic"]
 _FLAGS = {"nearest": cv2.INTER_NEAREST, "bilinear": cv2.INTER_LINEAR, "bicubic": cv2.INTER_CUBIC}
@@ -85,11 +85,10 @@ def edge_band(H: np.ndarray, H_inv: np.ndarray, src_size: tuple[int, int],
     if behind_mask(H_inv, *size) is not None:
         return None
     W, Hh = src_size
-    c = np.array([[-0.5, -0.5, 1], [W - 0.5, -0.5, 1], [W - 0.5, Hh - 0.5, 1], [-0.5, Hh - 0.5, 1]])
-    p = c @ np.asarray(H, np.float64).T
-    if np.any(p[:, 2] <= 0):
+    c = np.array([[-0.5, -0.5], [W - 0.5, -0.5], [W - 0.5, Hh - 0.5], [-0.5, Hh - 0.5]])
+    q, w = apply_homography(np.asarray(H, np.float64), c)
+    if np.any(w <= 0):
         return None
-    q = p[:, :2] / p[:, 2:3]
     k = np.arange(radius)
     rows, cols = [], []
     for axis, n, m in ((1, size[1], size[0]), (0, size[0], size[1])):

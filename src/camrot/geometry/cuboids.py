@@ -65,16 +65,9 @@ def clipped_projection_boxes(K: Any, corners: Any, near: float = 0.05) -> tuple[
         p = c @ K.T
         uv = p[..., :2] / p[..., 2:3]
         return np.concatenate([uv.min(1), uv.max(1)], 1), np.ones(len(c), bool)
-    a, b = c[:, EDGES[:, 0]], c[:, EDGES[:, 1]]  # (N, 12, 3)
-    za, zb = a[..., 2:3], b[..., 2:3]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.clip((near - za) / (zb - za), 0.0, 1.0)
-    cut = a + (b - a) * t
-    # each edge contributes its endpoints in front, and its crossing of the near plane
-    pts = np.concatenate([a, b, cut], axis=1)  # (N, 36, 3)
-    ok = pts[..., 2] >= near - 1e-12
-    crossing = ((za - near) * (zb - near) <= 0)[..., 0]
-    ok[:, 24:] &= crossing
+    a, b, keep = clip_segments_near(c[:, EDGES[:, 0]].reshape(-1, 3), c[:, EDGES[:, 1]].reshape(-1, 3), near)
+    pts = np.stack([a, b], 1).reshape(len(c), 24, 3)  # the clipped ends of the 12 edges
+    ok = np.repeat(keep.reshape(len(c), 12), 2, axis=1)
     p = pts @ K.T
     with np.errstate(divide="ignore", invalid="ignore"):
         uv = p[..., :2] / p[..., 2:3]
@@ -85,6 +78,23 @@ def clipped_projection_boxes(K: Any, corners: Any, near: float = 0.05) -> tuple[
         boxes[in_front, :2] = np.nanmin(uv[in_front], axis=1)
         boxes[in_front, 2:] = np.nanmax(uv[in_front], axis=1)
     return boxes, in_front
+
+
+def clip_segments_near(a: np.ndarray, b: np.ndarray, near: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Clip 3D segments (M, 3)-(M, 3) to the half-space z >= near (camera frame).
+
+    Returns (a', b', keep (M,) bool); segments wholly behind the plane have keep False.
+    """
+    a = np.asarray(a, np.float64)
+    b = np.asarray(b, np.float64)
+    za, zb = a[:, 2], b[:, 2]
+    keep = (za >= near) | (zb >= near)
+    dz = zb - za
+    t = (near - za) / np.where(dz == 0, 1.0, dz)
+    cut = a + (b - a) * t[:, None]
+    a = np.where(((za < near) & keep)[:, None], cut, a)
+    b = np.where(((zb < near) & keep)[:, None], cut, b)
+    return a, b, keep
 
 
 def clip_boxes(boxes: np.ndarray, width: int, height: int) -> np.ndarray:

@@ -13,7 +13,7 @@ from typing import Any, Sequence
 import cv2
 import numpy as np
 
-from ..geometry.cuboids import EDGES
+from ..geometry.cuboids import EDGES, clip_segments_near
 
 Color = tuple[int, int, int]
 View = tuple[float, float, float, float]
@@ -30,23 +30,6 @@ def apply_view(uv: Any, view: View) -> np.ndarray:
     """Camera pixels (..., 2) -> drawing pixels ``(sx u + tx, sy v + ty)``."""
     sx, sy, tx, ty = view
     return np.asarray(uv, np.float64) * (sx, sy) + (tx, ty)
-
-
-def clip_segments_near(a: np.ndarray, b: np.ndarray, near: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Clip 3D segments (M, 3)-(M, 3) to the half-space z >= near (camera frame).
-
-    Returns (a', b', keep (M,) bool); segments wholly behind the plane have keep False.
-    """
-    a = np.asarray(a, np.float64).copy()
-    b = np.asarray(b, np.float64).copy()
-    za, zb = a[:, 2], b[:, 2]
-    keep = (za >= near) | (zb >= near)
-    dz = zb - za
-    t = (near - za) / np.where(dz == 0, 1.0, dz)
-    cut = a + (b - a) * t[:, None]
-    a = np.where(((za < near) & keep)[:, None], cut, a)
-    b = np.where(((zb < near) & keep)[:, None], cut, b)
-    return a, b, keep
 
 
 def _clip_2d(p: np.ndarray, q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
