@@ -49,15 +49,11 @@ def _cv_warp(img: np.ndarray, H: np.ndarray, size: tuple[int, int], flag: int, f
     return out
 
 
-def _outside(H_inv: np.ndarray, src_size: tuple[int, int], u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Destination pixels (u, v) whose source location is outside [-0.5, W-0.5) x [-0.5, H-0.5) or behind."""
-    Hi = np.asarray(H_inv, dtype=np.float64)
-    x = Hi[0, 0] * u + Hi[0, 1] * v + Hi[0, 2]
-    y = Hi[1, 0] * u + Hi[1, 1] * v + Hi[1, 2]
-    w = Hi[2, 0] * u + Hi[2, 1] * v + Hi[2, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x, y = x / w, y / w
-        return ~((w > 0) & (x >= -0.5) & (x < src_size[0] - 0.5) & (y >= -0.5) & (y < src_size[1] - 0.5))
+def _outside(H_inv: np.ndarray, src_size: tuple[int, int], uv: np.ndarray) -> np.ndarray:
+    """Destination pixels (N, 2) whose source location is outside [-0.5, W-0.5) x [-0.5, H-0.5) or behind."""
+    p, w = apply_homography(np.asarray(H_inv, dtype=np.float64), uv)
+    x, y = p[:, 0], p[:, 1]
+    return ~((w > 0) & (x >= -0.5) & (x < src_size[0] - 0.5) & (y >= -0.5) & (y < src_size[1] - 0.5))
 
 
 def _crossings(q: np.ndarray, n: int, axis: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -103,7 +99,7 @@ def edge_band(H: np.ndarray, H_inv: np.ndarray, src_size: tuple[int, int],
     off = np.arange(-radius, radius + 1)
     vert = (np.round(q)[:, None, None, :] + np.stack(np.meshgrid(off, off), -1)[None]).reshape(-1, 2).astype(np.int64)
     vert = vert[(vert[:, 0] >= 0) & (vert[:, 0] < size[0]) & (vert[:, 1] >= 0) & (vert[:, 1] < size[1])]
-    vert = vert[_outside(H_inv, src_size, vert[:, 0].astype(np.float64), vert[:, 1].astype(np.float64))]
+    vert = vert[_outside(H_inv, src_size, vert.astype(np.float64))]
     rows.append(vert[:, 1])
     cols.append(vert[:, 0])
     return np.concatenate(rows), np.concatenate(cols)
