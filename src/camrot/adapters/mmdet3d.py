@@ -41,6 +41,8 @@ import numpy as np
 
 from ..geometry.camera import Camera
 from ..geometry.cuboids import cuboid_corners
+from ..geometry.rigid import motion_in_frame
+from ..geometry.rigid import rigid as _rigid
 from ..geometry.yaw import CAMERA_TO_CANONICAL, BoxMode, yaw_only_fit
 from ..geometry.yaw import R_can as _R_can
 from ..policy import RandomCameraRotation
@@ -93,12 +95,6 @@ def _h(M: np.ndarray) -> np.ndarray:
     out = np.eye(4)
     out[:3] = M[:3]
     return out
-
-
-def _rigid(R: np.ndarray, t: np.ndarray) -> np.ndarray:
-    E = np.eye(4)
-    E[:3, :3], E[:3, 3] = R, t
-    return E
 
 
 def _apply(M: np.ndarray, X: np.ndarray) -> np.ndarray:
@@ -326,9 +322,8 @@ class CameraRotation3D(BaseTransform):
         E = _rigid(R_e, t_e)                                # current frame -> camera frame
         T = self._build(cam, params)
         rig = (self.mode == "rig") or not lidar
-        Rc = np.eye(4)
-        Rc[:3, :3] = T.R
-        move_cur = np.linalg.inv(E) @ Rc @ E if rig else np.eye(4)   # scene motion, current frame
+        turn = motion_in_frame(T.R, E)                                # camera turn, current frame
+        move_cur = turn if rig else np.eye(4)                          # scene motion, current frame
         move_base = G_inv @ move_cur @ G                               # the same, calibration frame
 
         # calibration: new P_cal so that (A reset to I) P_cal_new @ G^-1 @ X_new lands in the new image
@@ -338,7 +333,7 @@ class CameraRotation3D(BaseTransform):
             if rig:
                 lidar2cam_new = lidar2cam
             else:
-                Q = lidar2cam @ (G_inv @ (np.linalg.inv(E) @ Rc @ E) @ G) @ np.linalg.inv(lidar2cam)
+                Q = lidar2cam @ (G_inv @ turn @ G) @ np.linalg.inv(lidar2cam)
                 lidar2cam_new = Q @ lidar2cam
             results["lidar2img"] = P_new.astype(np.float64)
             results["lidar2cam"] = lidar2cam_new

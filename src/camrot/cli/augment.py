@@ -42,6 +42,7 @@ import numpy as np
 
 from .. import policy as policies
 from ..geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners
+from ..geometry.rigid import motion_in_frame, rigid
 from ..io import kitti
 from ..io.files import atomic_write
 from ..policy import RandomCameraRotation
@@ -120,11 +121,6 @@ def stem_of(fmt: str, key: str, copy: int) -> str:
 
 # -- KITTI ------------------------------------------------------------------------------
 
-def _rigid(R: np.ndarray, t: np.ndarray) -> np.ndarray:
-    M = np.eye(4)
-    M[:3, :3], M[:3, 3] = R, t
-    return M
-
 
 def kitti_unit(ctx: Context, index: int, key: str, copy: int) -> dict:
     cfg, aug = ctx.cfg, ctx.aug
@@ -136,7 +132,7 @@ def kitti_unit(ctx: Context, index: int, key: str, copy: int) -> dict:
     A = T.R
     R_p, t_p = f.rect_to_cam2()               # X_c2 = R_p X_rect + t_p
     # the new rectified frame turns with camera 2: X_c2' = R_p X_rect' + t_p
-    M = np.linalg.inv(_rigid(R_p, t_p)) @ _rigid(A, np.zeros(3)) @ _rigid(R_p, t_p)   # rect -> rect'
+    M = motion_in_frame(A, rigid(R_p, t_p))   # rect -> rect'
     cal = {k: v.copy() for k, v in f.calib.items()}
     cal["P2"] = T.dst.K @ np.hstack([R_p, t_p[:, None]])
     velo_src = root / "velodyne" / f"{key}.bin"
@@ -156,7 +152,7 @@ def kitti_unit(ctx: Context, index: int, key: str, copy: int) -> dict:
         if velo_src.exists():
             pts = kitti.read_velodyne(velo_src)
             L = kitti.lidar_to_rect(f.calib)
-            G = np.linalg.inv(L) @ M @ L      # the rig's rotation, in the LiDAR frame
+            G = np.linalg.inv(L) @ M @ L      # the rig's rotation (M, in rect), in the LiDAR frame
             out = pts.copy()
             out[:, :3] = (pts[:, :3].astype(np.float64) @ G[:3, :3].T + G[:3, 3]).astype(np.float32)
             velo_bytes = out.tobytes()
