@@ -1,4 +1,4 @@
-"""Random policy: samples a deterministic :class:`CameraTransform` per sample (SPEC §6).
+"""Random policy: samples a deterministic :class:`CameraTransform` per sample (the paper's settings).
 
 Seeding: ``seed=None`` draws fresh OS entropy. With an integer seed the stream is
 reproducible; inside a torch DataLoader worker it is derived from ``(seed, worker seed)``,
@@ -155,7 +155,7 @@ class RandomCameraRotation:
                 f"mirror={self.mirror}, canvas={self.canvas!r}, seed={self.seed})")
 
 
-# -- the paper's settings (SPEC §6) ------------------------------------------------
+# -- the paper's settings (the paper's settings) ------------------------------------------------
 
 def omni3d_sunrgbd(**kw: Any) -> RandomCameraRotation:
     """SUN RGB-D / Omni3D mono 3D detection: p=0.8, yaw ±10°, pitch ±5°, roll ±5°, safe mirror p=0.5."""

@@ -366,7 +366,7 @@ class CameraTransform:
 def rotation(cam: Camera, yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0,
              canvas: CanvasPolicy | Camera = "expand", max_canvas: float = 3.0,
              on_overflow: Overflow = "error", R: Any = None) -> CameraTransform:
-    """Rotate the camera about its optical centre (angles in degrees, SPEC §2 signs).
+    """Rotate the camera about its optical centre (angles in degrees, conventions.md: camera motion signs).
 
     +yaw turns right, +pitch tilts up, +roll rolls clockwise (seen from behind). Pass ``R``
     (a (3,3) point transform in SO(3)) instead of angles to use an explicit rotation.

@@ -14,7 +14,7 @@ When ``import detectron2`` works this module offers:
   loose 2D bound and knows nothing about R_cam.
 
 Coordinates: detectron2 boxes and coords use continuous pixel coordinates (pixel i spans [i, i+1]);
-camrot uses pixel centres (SPEC §1), so :meth:`CamRotTransform.apply_coords` shifts by 0.5 around
+camrot uses pixel centres (conventions.md: frames and pixels), so :meth:`CamRotTransform.apply_coords` shifts by 0.5 around
 the homography. Import errors are raised only when a wrapper is used without detectron2.
 """
 from __future__ import annotations

@@ -226,7 +226,7 @@ class CameraRotation3D(BaseTransform):
 
     Args:
         yaw, pitch, roll: max camera-motion angles in degrees (uniform in [-max, max]) or (low, high);
-            SPEC §2 signs (+yaw turns right, +pitch tilts up, +roll clockwise seen from behind).
+            conventions.md: camera motion signs (+yaw turns right, +pitch tilts up, +roll clockwise seen from behind).
         prob: probability that the rotation fires (the paper's p).
         mirror: probability of a chirality-safe horizontal mirror, composed after the rotation.
         mode: LiDAR+RGB only: ``'rig'`` (the paper: points and LiDAR boxes rotate about the camera
@@ -238,7 +238,7 @@ class CameraRotation3D(BaseTransform):
         error_tol: corner error [m] tolerated by ``box_mode='error'``.
         canvas: ``'expand'`` (the paper: padding + principal-point realignment), ``'same'`` or ``'valid'``.
         max_canvas, on_overflow: the canvas bound of :func:`camrot.rotation`.
-        bbox2d: ``'cuboid'`` (2D boxes recomputed from the rotated 3D boxes, SPEC §3) or ``'corners'``
+        bbox2d: ``'cuboid'`` (2D boxes recomputed from the rotated 3D boxes, conventions.md: update rules) or ``'corners'``
             (the box of the four warped corners: a loose bound). Boxes without a 3D box use ``'corners'``.
         interpolation, fill: image warp settings.
         seed: None draws from numpy's global RNG (seeded per worker by mmengine); an int gives

@@ -20,13 +20,13 @@ agrees with the new image and K:
 
 Canvas bounds for clipping: Omni3D's own files clip boxes to [0, W] x [0, H]
 (``box_bounds="omni3d"``, the default, so an identity transform reproduces them); pass
-``box_bounds="pixel_centres"`` for camrot's [-0.5, W-0.5] convention (SPEC §1).
+``box_bounds="pixel_centres"`` for camrot's [-0.5, W-0.5] convention (conventions.md: frames and pixels).
 
 Difference from Cube R-CNN's flip: Cube R-CNN mirrors the image, maps 2D targets by detectron2's
 ``x' = W - x`` and mirrors the pose (``diag(1,-1,-1) R diag(-1,-1,1)``, the same pose as camrot's),
 but keeps K, i.e. keeps ``cx``. The 3D centre it trains on (the flipped 2D centre back-projected
 with the old K at the old depth) is then ``Z (W - 2 cx) / fx`` metres from the true mirrored
-centre (SPEC §4); zero only when cx = W/2. camrot moves the principal point with the image
+centre (conventions.md: mirrors); zero only when cx = W/2. camrot moves the principal point with the image
 (cx' = W-1-cx, pixel centres). :func:`cubercnn_flip_error` simulates it on a record.
 """
 from __future__ import annotations
@@ -294,7 +294,7 @@ def cubercnn_flip_error(record: dict) -> dict[str, np.ndarray]:
     Cube R-CNN flips the image, maps 2D targets by detectron2's ``x' = W - x``, mirrors the pose,
     keeps K and keeps the depth z; the centre it trains on is the back-projection of the flipped
     2D centre with the *unchanged* K. The true mirrored centre is ``diag(-1, 1, 1) X``. The gap is
-    ``Z (W - 2 cx) / fx`` metres (SPEC §4): zero only when cx = W / 2.
+    ``Z (W - 2 cx) / fx`` metres (conventions.md: mirrors): zero only when cx = W / 2.
 
     Returns ``dict(metres=(N,) |X_cube - X_true|, depth=(N,) Z, pose_matches=(N,) bool)`` where
     ``pose_matches`` says Cube R-CNN's mirrored R equals camrot's chirality-safe one.

@@ -234,7 +234,7 @@ def naive_similarity(cam: Camera, yaw: float, pitch: float, roll: float) -> np.n
     """A 'naive 2D' warp (3, 3): in-plane rotation by the roll about the image centre plus a shift of
     (-fx tan yaw, fy tan pitch), the small-angle stand-in for a camera rotation; K kept."""
     c = np.array([(cam.width - 1) / 2, (cam.height - 1) / 2])
-    # +roll turns content counter-clockwise on screen (SPEC 2), as cv2's positive angle does
+    # +roll turns content counter-clockwise on screen (conventions.md: camera motion), as cv2's positive angle does
     M = cv2.getRotationMatrix2D((float(c[0]), float(c[1])), roll, 1.0)
     M[0, 2] -= cam.fx * math.tan(math.radians(yaw))
     M[1, 2] += cam.fy * math.tan(math.radians(pitch))

@@ -1,4 +1,4 @@
-"""Validated pinhole camera (SPEC §1): K with skew, image size, pixel-centre convention."""
+"""Validated pinhole camera (conventions.md: frames and pixels): K with skew, image size, pixel-centre convention."""
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -1,4 +1,4 @@
-"""Output canvases (SPEC §5): ``expand`` (the paper's padding and principal-point
+"""Output canvases (conventions.md: canvases): ``expand`` (the paper's padding and principal-point
 realignment), ``same`` and ``valid``.
 
 Each policy returns the destination :class:`Camera`: K' keeps fx, fy and skew of the

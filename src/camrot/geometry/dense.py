@@ -1,4 +1,4 @@
-"""Per-pixel value updates of dense targets (SPEC §3), shared by every warp backend.
+"""Per-pixel value updates of dense targets (conventions.md: update rules), shared by every warp backend.
 
 Each function takes values already *sampled* at the source location of each destination
 pixel and returns them expressed in the new camera. ``w`` is the map of

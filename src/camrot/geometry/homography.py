@@ -1,4 +1,4 @@
-"""The pure-rotation homography H = K' A K^-1 and its application to pixels (SPEC §2).
+"""The pure-rotation homography H = K' A K^-1 and its application to pixels (conventions.md: camera motion).
 
 Every function is batched over leading axes and works on numpy arrays or torch tensors.
 """

@@ -1,4 +1,4 @@
-"""Mirrors and chirality (SPEC §4)."""
+"""Mirrors and chirality (conventions.md: mirrors)."""
 from __future__ import annotations
 
 from typing import Any, Literal

@@ -1,4 +1,4 @@
-"""Rigid 4x4 transforms, and a camera rotation expressed in another frame (SPEC §7, rig mode)."""
+"""Rigid 4x4 transforms, and a camera rotation expressed in another frame (mmdet3d.md: rig mode, rig mode)."""
 from __future__ import annotations
 
 import numpy as np

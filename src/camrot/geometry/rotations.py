@@ -56,7 +56,7 @@ def rot_z(angle: Any) -> Any:
 def camera_orientation(yaw: Any, pitch: Any, roll: Any, degrees: bool = True) -> Any:
     """Orientation of the new camera in the old camera frame, ``R_cam`` (..., 3, 3).
 
-    ``R_cam = Ry(yaw) @ Rx(pitch) @ Rz(roll)`` (SPEC §2). Right-handed ``Rx(+a)`` in the
+    ``R_cam = Ry(yaw) @ Rx(pitch) @ Rz(roll)`` (conventions.md: camera motion). Right-handed ``Rx(+a)`` in the
     y-down frame tilts the optical axis toward -y, i.e. the camera pitches *up*, and
     right-handed ``Rz(+a)`` is clockwise seen from behind the camera (z points away).
     """
@@ -65,7 +65,7 @@ def camera_orientation(yaw: Any, pitch: Any, roll: Any, degrees: bool = True) ->
 
 
 def camera_rotation(yaw: Any = 0.0, pitch: Any = 0.0, roll: Any = 0.0, degrees: bool = True) -> Any:
-    """Point transform ``R = R_cam^T`` of a camera motion (SPEC §2): X_new = R @ X_old.
+    """Point transform ``R = R_cam^T`` of a camera motion (conventions.md: camera motion): X_new = R @ X_old.
 
     Accepts scalars or arrays (numpy or torch) of equal shape; returns (..., 3, 3).
     """

@@ -1,7 +1,7 @@
 """Batched camera transforms on torch tensors: B rotations / mirrors about the optical centre.
 
 A :class:`BatchedCameraTransform` holds, per sample b, the point transform ``R[b]`` (X' = R X,
-SPEC §2), the source and destination intrinsics ``K_src[b]``, ``K_dst[b]``, and one source and
+conventions.md: camera motion), the source and destination intrinsics ``K_src[b]``, ``K_dst[b]``, and one source and
 one destination canvas size for the whole batch. Every formula is the core's
 (:mod:`camrot.geometry`): ``H = homography(K_src, R, K_dst)``, the inverse map ``H_inv``, the
 w-plane of ``H_inv`` for the depth update ``z' = z / w``, the value updates of
@@ -12,7 +12,7 @@ segmentation) may also be ``(B, H, W)``. Sizes are ``(height, width)``. Sparse l
 ``(B, N, ...)`` with optional ``(B, N)`` padding masks. Everything stays on the tensors' device.
 
 Sampling: ``grid_sample(..., align_corners=False)`` with the source pixel u mapped to
-``(2u + 1) / W - 1``, so an integer pixel coordinate is a pixel centre (SPEC §1). The grid and the
+``(2u + 1) / W - 1``, so an integer pixel coordinate is a pixel centre (conventions.md: frames and pixels). The grid and the
 w map are built in float32 (float64 for float64 inputs) from float64 per-axis terms; float16 and
 bfloat16 maps are sampled in float32 and cast back, so the geometry never runs in half precision.
 Destination rays behind the source camera (w <= 0) sample nothing: they get the fill value and
@@ -87,7 +87,7 @@ def _geometry_dtype(K: torch.Tensor) -> torch.dtype:
 
 
 def _check_K(K: Any) -> None:
-    """SPEC §1 checks on a batch of K (numpy, or torch with one host sync): finite, upper-triangular,
+    """conventions.md: frames and pixels checks on a batch of K (numpy, or torch with one host sync): finite, upper-triangular,
     K22 != 0, fx, fy > 0."""
     xp = np if isinstance(K, np.ndarray) else torch
     ok = (xp.isfinite(K).all(-1).all(-1) & (K[..., 2, 2] != 0) & (K[..., 1, 0] == 0) & (K[..., 2, 0] == 0)
@@ -501,7 +501,7 @@ class BatchedCameraTransform:
     def apply_cuboids(self, R_obj: torch.Tensor, center: torch.Tensor, size: torch.Tensor,
                       mask: torch.Tensor | None = None, free_axis: int = 2,
                       chirality: Chirality = "safe") -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Cuboids (B, N, 3, 3), (B, N, 3), (B, N, 3) -> (R_obj', center', size') (SPEC §3, §4).
+        """Cuboids (B, N, 3, 3), (B, N, 3), (B, N, 3) -> (R_obj', center', size') (conventions.md: update rules; conventions.md: mirrors).
 
         ``R_obj' = R R_obj``; for mirrored samples with ``chirality='safe'`` also ``@ D``
         (:func:`camrot.geometry.mirrors.chirality_fix`), so det stays +1. ``center' = R center``,
@@ -598,7 +598,7 @@ def _expand_size(K: Any, A: Any, src_size: tuple[int, int], max_canvas: float,
 def rotation(K: torch.Tensor, image_size: Sequence[int], yaw: Any = 0.0, pitch: Any = 0.0, roll: Any = 0.0,
              mirror: Any = False, canvas: Canvas = "same", R: torch.Tensor | None = None, degrees: bool = True,
              max_canvas: float = 3.0, on_overflow: Overflow = "error", validate: bool = True) -> BatchedCameraTransform:
-    """Batched camera rotations (SPEC §2 signs), each optionally followed by a horizontal mirror.
+    """Batched camera rotations (conventions.md: camera motion signs), each optionally followed by a horizontal mirror.
 
     Args:
         K: (B, 3, 3) source intrinsics; their dtype (float32 or float64) is the geometry dtype.
@@ -612,7 +612,7 @@ def rotation(K: torch.Tensor, image_size: Sequence[int], yaw: Any = 0.0, pitch: 
             K' with its principal point at the canvas centre ((W'-1)/2, (H'-1)/2), like the core's
             expand / valid canvases), or ``'expand'``: the smallest common canvas holding every
             sample's core ``expand`` canvas (reads the batch on the host: one device sync).
-        validate: check K (SPEC §1) with one host sync.
+        validate: check K (conventions.md: frames and pixels) with one host sync.
     """
     if not isinstance(K, torch.Tensor) or K.ndim != 3 or K.shape[1:] != (3, 3):
         raise ValueError(f"K must be a (B, 3, 3) tensor, got "
