@@ -12,9 +12,8 @@ exits non-zero if any check fails. Steps:
    1e-5 float32), K; batches mixing mirrors and non-mirrors with a different K per sample;
    float16 / bfloat16 images; a gradient reaching the image and the angles.
 2. the real-frame parity tests (tests/test_torch_parity.py, test_torch_cuda.py,
-   test_torch_grad.py) with ``CAMROT_TEST_DEVICE=cuda``, if the shared frames are found
-   (``$CAMROT_SHARED_DATA``, ``<repo>/shared/data`` or ``<repo>/../shared/data``; on a lent
-   machine copy ``../shared/data`` to ``<repo>/shared/data`` first, 8 MB, it then travels).
+   test_torch_grad.py) with ``CAMROT_TEST_DEVICE=cuda``, on the frames in ``tests/data``
+   (or ``$CAMROT_TEST_DATA``).
 3. throughput at B=64, 640x480, RGB + depth (benchmarks/bench_torch.py): the full policy vs a
    bare grid_sample and vs kornia.geometry.warp_perspective (if kornia imports; carry its wheels
    to install it there), images/s, and torch.compile of the policy unless ``--no-compile``.
@@ -154,7 +153,7 @@ def parity_synthetic(device: str) -> str:
 
 
 def find_data() -> Path | None:
-    for c in (os.environ.get("CAMROT_SHARED_DATA"), REPO / "shared" / "data", REPO.parent / "shared" / "data"):
+    for c in (os.environ.get("CAMROT_TEST_DATA"), REPO / "tests" / "data"):
         if c and (Path(c) / "nyu").is_dir():
             return Path(c)
     return None
@@ -164,8 +163,8 @@ def find_data() -> Path | None:
 def parity_pytest(timeout: float) -> str:
     data = find_data()
     if data is None:
-        return "SKIPPED: no shared data found (copy ../shared/data to <repo>/shared/data)"
-    env = dict(os.environ, CAMROT_TEST_DEVICE="cuda", CAMROT_SHARED_DATA=str(data),
+        return "SKIPPED: no test data found (tests/data or $CAMROT_TEST_DATA)"
+    env = dict(os.environ, CAMROT_TEST_DEVICE="cuda", CAMROT_TEST_DATA=str(data),
                PYTHONPATH=os.pathsep.join([str(REPO / "src"), os.environ.get("PYTHONPATH", "")]))
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-x",
            "tests/test_torch_parity.py", "tests/test_torch_cuda.py", "tests/test_torch_grad.py"]

@@ -376,8 +376,8 @@ def test_virtual_depth_follows_the_canvas(frame):
     assert out["height"] != rec["height"]
 
 
-def test_docs_example_runs(camrot_data, tmp_path, monkeypatch):
-    """The README-ready example in docs/omni3d.md runs as written (data path substituted)."""
+def test_docs_example_runs(tmp_path, monkeypatch):
+    """The README-ready example in docs/omni3d.md runs as written, on the bundled sample."""
     import re
     from pathlib import Path
 
@@ -385,4 +385,4 @@ def test_docs_example_runs(camrot_data, tmp_path, monkeypatch):
     code = re.findall(r"```python\n(.*?)```", text, re.S)[0]
     assert len(code.strip().splitlines()) <= 12
     monkeypatch.chdir(tmp_path)
-    exec(compile(code.replace("../shared/data", str(camrot_data)), "omni3d.md", "exec"), {})
+    exec(compile(code, "omni3d.md", "exec"), {})

@@ -1,4 +1,4 @@
-"""Real sensor frames from ../shared/data: KITTI LiDAR, NYU depth, Omni3D SUN RGB-D cuboids."""
+"""Real sensor frames from tests/data: KITTI LiDAR, NYU depth, Omni3D SUN RGB-D cuboids."""
 from __future__ import annotations
 
 import json
