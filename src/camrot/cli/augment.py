@@ -45,9 +45,10 @@ from ..geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corn
 from ..geometry.rigid import motion_in_frame, rigid
 from ..io import kitti
 from ..io.files import atomic_write
+from ..io.frames import read_rgb
 from ..policy import RandomCameraRotation
 from ..transform import CameraTransform
-from ._data import kitti_root, omni3d_json, open_dataset
+from ..io.datasets import kitti_root, omni3d_json, open_dataset
 
 log = logging.getLogger("camrot.cli.augment")
 
@@ -217,7 +218,6 @@ def omni3d_unit(ctx: Context, index: int, key: str, copy: int) -> dict:
     ds = ctx.ds
     rec = ds.records[key]
     src_img = ds.root / rec["file_path"]
-    from ._data import read_rgb
     img = read_rgb(src_img)
     aug = ctx.aug
     params = aug.sample_params(aug.rng_for(unit_key(index, copy)))

@@ -32,7 +32,7 @@ import numpy as np
 from ..geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners
 from ..policy import RandomCameraRotation
 from ..transform import CameraTransform, rotation
-from ._data import FORMATS, Sample, open_dataset
+from ..io.datasets import FORMATS, Sample, open_dataset
 
 log = logging.getLogger("camrot.cli.check")
 

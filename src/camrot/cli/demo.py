@@ -26,8 +26,10 @@ from ..geometry.camera import Camera
 from ..geometry.cuboids import cuboid_corners, omni3d_extent
 from ..io import kitti
 from ..transform import CameraTransform, identity, rotation
-from ._data import BUNDLED, NYUDataset, Omni3DDataset, read_rgb
+from .. import sample_data
+from ..io.datasets import NYUDataset, Omni3DSamples
 from ..io.files import atomic_write
+from ..io.frames import read_rgb
 
 log = logging.getLogger("camrot.cli.demo")
 
@@ -54,10 +56,10 @@ def kitti_scene(root: Path, index: str) -> Scene:
 
 
 def bundled_scenes() -> dict[str, Scene]:
-    k = kitti_scene(BUNDLED / "kitti" / "training", "000001")
-    o = Omni3DDataset(BUNDLED / "omni3d_sunrgbd").load("1")
+    k = kitti_scene(sample_data("kitti") / "training", "000001")
+    o = Omni3DSamples(sample_data("omni3d_sunrgbd")).load("1")
     indoor = Scene("SUN RGB-D 000001 (Omni3D)", o.image, o.cam, o.box_corners)
-    n = NYUDataset(BUNDLED / "nyu").load("rgb_00000")
+    n = NYUDataset(sample_data("nyu")).load("rgb_00000")
     nyu = Scene("NYU Depth v2 00000", n.image, n.cam, np.zeros((0, 8, 3)), depth=n.depth)
     return {"kitti": k, "indoor": indoor, "nyu": nyu}
 

@@ -1,6 +1,6 @@
-"""Dataset access shared by ``camrot demo``, ``check`` and ``augment``: KITTI, Omni3D JSON, NYU.
+"""One sample view over KITTI, Omni3D JSON and NYU datasets (used by ``camrot demo``, ``check``, ``augment``).
 
-A dataset is a list of keys plus ``load(key) -> Sample``, everything expressed in the camera's
+A dataset is a list of ``keys`` plus ``load(key) -> Sample``, everything expressed in the camera's
 own frame (origin at the optical centre). KITTI goes through :mod:`camrot.io.kitti`,
 Omni3D through :mod:`camrot.io.omni3d` and NYU through :mod:`camrot.io.nyu`.
 """
@@ -11,15 +11,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from ..geometry.camera import Camera
 from ..geometry.cuboids import cuboid_corners
-from ..io import kitti, nyu
+from . import kitti, nyu
+from .frames import read_rgb
+from .omni3d import Omni3DDataset, cuboid_arrays, image_camera, read_omni3d
 
 FORMATS = ("kitti", "omni3d", "nyu")
-BUNDLED = Path(__file__).resolve().parents[1] / "data"
 
 
 @dataclass
@@ -45,13 +45,6 @@ class Sample:
             return np.zeros((0, 8, 3))
         c = self.cuboids
         return cuboid_corners(c["R"], c["center"], c["size"])
-
-
-def read_rgb(path: str | Path) -> np.ndarray:
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if img is None:
-        raise FileNotFoundError(f"cannot read image {path}")
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
 # -- KITTI ------------------------------------------------------------------------
@@ -103,22 +96,19 @@ def omni3d_json(path: str | Path) -> Path:
     raise FileNotFoundError(f"{path}: no Omni3D JSON (with 'images' and 'annotations') found")
 
 
-class Omni3DDataset:
+class Omni3DSamples:
+    """Samples of an Omni3D JSON (:class:`camrot.io.omni3d.Omni3DDataset`), keyed by image id."""
     fmt = "omni3d"
 
     def __init__(self, path: str | Path, with_points: bool = True) -> None:
-        from ..io.omni3d import read_omni3d
-
         self.json_path = omni3d_json(path)
         self.root = self.json_path.parent
-        self.dataset = read_omni3d(self.json_path)
+        self.dataset: Omni3DDataset = read_omni3d(self.json_path)
         self.records = {str(r["id"]): r for r in self.dataset.records()}
         self.keys = list(self.records)
         self.with_points = with_points
 
     def load(self, key: str) -> Sample:
-        from ..io.omni3d import cuboid_arrays, image_camera
-
         rec = self.records[key]
         img = read_rgb(self.root / rec["file_path"])
         cam = image_camera(rec)
@@ -134,7 +124,7 @@ class Omni3DDataset:
         if self.with_points and rec.get("points_path") and (self.root / rec["points_path"]).exists():
             pts = np.load(self.root / rec["points_path"])[:, :3].astype(np.float64)
             if "Rtilt" in rec:  # SUN RGB-D point files are in the upright frame, not the camera's
-                from ..io.sunrgbd import upright_to_camera
+                from .sunrgbd import upright_to_camera
                 pts = upright_to_camera(pts, np.asarray(rec["Rtilt"], float))
         return Sample(key, img, cam, dict(R=c["R"][v], center=c["center"][v], size=c["extent"][v]),
                       [a.get("category_name", "") for a in anns], box2d, "projected", None,
@@ -184,7 +174,7 @@ def detect_format(path: str | Path) -> str:
 
 def open_dataset(path: str | Path, fmt: str | None = None, with_points: bool = True) -> Any:
     fmt = fmt or detect_format(path)
-    cls = {"kitti": KittiDataset, "omni3d": Omni3DDataset, "nyu": NYUDataset}.get(fmt)
+    cls = {"kitti": KittiDataset, "omni3d": Omni3DSamples, "nyu": NYUDataset}.get(fmt)
     if cls is None:
         raise ValueError(f"unknown format {fmt!r}; choose from {FORMATS}")
     return cls(path, with_points=with_points)

@@ -1,4 +1,4 @@
-"""The RGB-D frame and the uint16 depth PNG reader shared by the depth loaders (NYU, KITTI depth)."""
+"""The RGB image reader, the RGB-D frame and the uint16 depth PNG reader shared by the loaders."""
 from __future__ import annotations
 
 import os
@@ -21,6 +21,15 @@ class RGBDFrame:
     @property
     def K(self) -> np.ndarray:
         return self.camera.K
+
+
+def read_rgb(path: str | os.PathLike) -> np.ndarray:
+    """RGB uint8 (H, W, 3) from any image file OpenCV reads (FileNotFoundError naming it otherwise)."""
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        what = "no such file" if not os.path.exists(path) else "not an image OpenCV can read"
+        raise FileNotFoundError(f"cannot read image {path}: {what}")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
 def read_uint16_depth(path: str | os.PathLike, depth_scale: float) -> np.ndarray:

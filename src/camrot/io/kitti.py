@@ -13,12 +13,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from ..geometry.camera import Camera
 from ..geometry.rotations import rot_y
 from ..geometry.yaw import yaw_only_fit_camera
+from .frames import read_rgb
 
 PathLike = str | os.PathLike
 
@@ -99,12 +99,7 @@ def read_velodyne(path: PathLike) -> np.ndarray:
     return a.reshape(-1, 4)
 
 
-def read_image(path: PathLike) -> np.ndarray:
-    """RGB uint8 (H, W, 3)."""
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if img is None:
-        raise FileNotFoundError(f"cannot read image {path}")
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+read_image = read_rgb  #: RGB uint8 (H, W, 3) of an image file
 
 
 def camera2(calib: dict[str, np.ndarray], width: int, height: int,

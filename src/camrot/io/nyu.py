@@ -15,7 +15,7 @@ import numpy as np
 
 from ..geometry.camera import Camera
 from .frames import RGBDFrame, read_uint16_depth
-from .kitti import read_image
+from .frames import read_rgb as read_image
 
 PathLike = str | os.PathLike
 

@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from ..geometry.camera import Camera
-from .kitti import read_image
+from .frames import read_rgb as read_image
 
 PathLike = str | os.PathLike
 
