@@ -23,6 +23,16 @@ def _as_matrix(name: str, a: Any, shape: tuple[int, ...]) -> np.ndarray:
     return m
 
 
+def resize_matrix(sx: float, sy: float) -> np.ndarray:
+    """(3, 3) pixel map of an image resize by (sx, sy) about pixel centres: u' = (u + 0.5) sx - 0.5."""
+    return np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
+
+
+def fliplr_matrix(width: int) -> np.ndarray:
+    """(3, 3) pixel map of ``np.fliplr`` on an image ``width`` pixels wide: u' = W-1-u."""
+    return np.array([[-1.0, 0.0, width - 1.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+
+
 def validate_K(K: Any) -> np.ndarray:
     """Check an intrinsic matrix and return it as float64 (3,3).
 
@@ -183,9 +193,7 @@ class Camera:
         u' = (u + 0.5) * sx - 0.5 with sx = width / W (likewise v).
         """
         w, h = _check_size(width, height)
-        sx, sy = w / self.width, h / self.height
-        S = np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
-        return Camera(S @ self.K, w, h)
+        return Camera(resize_matrix(w / self.width, h / self.height) @ self.K, w, h)
 
     def cropped(self, x0: float, y0: float, width: int, height: int) -> "Camera":
         """The camera after cropping ``img[y0:y0+height, x0:x0+width]`` (x0, y0 may be negative: padding)."""
