@@ -1,0 +1,510 @@
+"""Multi-camera rigs (nuScenes-style BEV): 3DRot per camera, every extrinsic and per-camera label exact.
+
+A rig is a set of named cameras, each a :class:`Camera` plus its extrinsics. A
+:class:`RigTransform` holds one :class:`CameraTransform` (a rotation about that camera's
+optical centre) per camera; :class:`RandomRigRotation` draws them, per camera or one draw for
+all. A camera's rotation is the *camera-only* mode of docs/mmdet3d.md applied to that camera
+alone: its image, intrinsics and extrinsics change; LiDAR points, LiDAR-frame boxes,
+``lidar2ego``, ``ego2global`` and every other camera do not. See docs/multiview.md.
+
+The framework-neutral rig sample::
+
+    {"cameras": {name: {"image": (H, W[, C]), "K": (3, 3), "lidar2cam": (4, 4), "cam2ego": (4, 4),
+                        ... any '<frame>2cam' / 'cam2<frame>' extrinsic, "lidar2img", "depth",
+                        "instances": {"bbox_3d": (n, 7), "bbox": (n, 4), "center_2d": (n, 2),
+                                      "depth": (n,), "lidar_index": (n,), other per-object arrays}}},
+     "points": (N, >=3) LiDAR frame, "boxes_3d": (M, >=7) LiDAR frame, "objects": {key: (M, ...)},
+     "lidar2ego": (4, 4), "ego2global": (4, 4), ...}
+
+Every other key passes through unchanged; per-camera dense keys (``depth``, ``mask``...) follow
+the single-camera targets table.
+"""
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, Iterator, Mapping, Sequence
+
+import numpy as np
+
+from .geometry.camera import Camera
+from .geometry.canvas import CanvasPolicy, Overflow
+from .geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners
+from .geometry.dense import update_depth
+from .geometry.homography import apply_homography
+from .geometry.rig import (camera_boxes_to_cuboids, depth_map_from_points, extrinsic_direction, intrinsics4,
+                           is_rigid, lidar_boxes_to_cuboids, projection_matrix, rigid_error, transform_cuboids,
+                           transform_points, turn_extrinsic, turn_projection)
+from .geometry.rotations import is_rotation
+from .geometry.yaw import BoxMode, yaw_only_fit_camera
+from .policy import AngleRange, RandomCameraRotation
+from .targets import apply_to_sample
+from .transform import CameraTransform, identity, rotation
+
+__all__ = ["RigCamera", "Rig", "RigTransform", "RandomRigRotation", "rig_rotation", "camera_labels",
+           "LABEL_RULE", "MATCH_TOL"]
+
+#: The one rule for objects leaving or entering a camera's view (docs/multiview.md).
+LABEL_RULE = ("an object is labelled in a camera iff its centre is in front of that camera (depth > 0) and the "
+              "tight 2D box of its cuboid (edges clipped at z = 0.05 m) overlaps the canvas with positive area")
+#: Tolerance [m] for matching a camera's instances to the sample's LiDAR boxes by centre.
+MATCH_TOL = 1e-2
+_PROJECTIONS = ("lidar2img", "lidar2image")
+_RIG_KEYS = ("instances", "lidar_depth")
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=np.float64)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class RigCamera:
+    """One camera of a rig: a name, a :class:`Camera` and its extrinsics.
+
+    ``extrinsics`` maps names of the form ``<frame>2cam`` (into the camera frame, e.g.
+    ``lidar2cam``) or ``cam2<frame>`` (out of it, e.g. ``cam2ego``) to rigid (4, 4) matrices.
+    """
+
+    name: str
+    camera: Camera
+    extrinsics: Mapping[str, np.ndarray]
+
+    def __init__(self, name: str, camera: Camera, extrinsics: Mapping[str, Any] | None = None) -> None:
+        if not isinstance(camera, Camera):
+            raise TypeError(f"camera {name!r}: camera must be a camrot.Camera, got {type(camera).__name__}")
+        ext = {}
+        for key, E in (extrinsics or {}).items():
+            if extrinsic_direction(key) is None:
+                raise ValueError(f"camera {name!r}: {key!r} is not an extrinsic name ('<frame>2cam' or 'cam2<frame>')")
+            ext[key] = _check_rigid(name, key, E)
+        object.__setattr__(self, "name", str(name))
+        object.__setattr__(self, "camera", camera)
+        object.__setattr__(self, "extrinsics", MappingProxyType(ext))
+
+    @property
+    def lidar2img(self) -> np.ndarray:
+        """(4, 4) ``K4 @ lidar2cam``."""
+        if "lidar2cam" not in self.extrinsics:
+            raise KeyError(f"camera {self.name!r} has no 'lidar2cam'")
+        return projection_matrix(self.camera.K, self.extrinsics["lidar2cam"])
+
+    def __repr__(self) -> str:
+        return f"RigCamera({self.name!r}, {self.camera}, extrinsics={sorted(self.extrinsics)})"
+
+
+def _check_rigid(cam: str, key: str, E: Any) -> np.ndarray:
+    try:
+        M = np.asarray(E, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"camera {cam!r}: {key!r} must be a (4, 4) matrix, got {type(E).__name__}") from None
+    if M.shape != (4, 4):
+        raise ValueError(f"camera {cam!r}: {key!r} must be a (4, 4) matrix, got shape {M.shape}")
+    if not np.all(np.isfinite(M)):
+        raise ValueError(f"camera {cam!r}: {key!r} is not finite")
+    if not is_rigid(M):
+        raise ValueError(f"camera {cam!r}: {key!r} is not a rigid transform [[R, t], [0, 1]] with R in SO(3) "
+                         f"(deviation {rigid_error(M):.2e})")
+    return _read_only(M)
+
+
+class Rig:
+    """Named cameras, in order. ``rig['CAM_FRONT']`` or ``rig[0]`` gives a :class:`RigCamera`."""
+
+    def __init__(self, cameras: Sequence[RigCamera]) -> None:
+        cams = tuple(cameras)
+        for c in cams:
+            if not isinstance(c, RigCamera):
+                raise TypeError(f"a Rig holds RigCamera objects, got {type(c).__name__}")
+        names = [c.name for c in cams]
+        if len(set(names)) != len(names):
+            raise ValueError(f"camera names must be unique, got {names}")
+        self.cameras = cams
+        self._by_name = {c.name: c for c in cams}
+
+    @classmethod
+    def from_sample(cls, sample: Mapping[str, Any]) -> "Rig":
+        """The rig of a framework-neutral rig sample (see the module docstring)."""
+        cams = _cameras_of(sample)
+        out = []
+        for name, d in cams.items():
+            if not isinstance(d, Mapping):
+                raise TypeError(f"camera {name!r}: sample['cameras'][{name!r}] must be a dict, got {type(d).__name__}")
+            if "image" not in d or d["image"] is None:
+                raise ValueError(f"camera {name!r}: missing key 'image'")
+            if "K" not in d:
+                raise ValueError(f"camera {name!r}: missing key 'K'")
+            img = d["image"]
+            if not isinstance(img, np.ndarray) or img.ndim not in (2, 3):
+                raise TypeError(f"camera {name!r}: 'image' must be a numpy array (H, W[, C])")
+            try:
+                cam = Camera(np.asarray(d["K"], dtype=np.float64)[:3, :3], img.shape[1], img.shape[0])
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"camera {name!r}: key 'K': {e}") from None
+            ext = {k: v for k, v in d.items() if extrinsic_direction(k) is not None}
+            out.append(RigCamera(name, cam, ext))
+        return cls(out)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self._by_name)
+
+    def __getitem__(self, key: str | int) -> RigCamera:
+        if isinstance(key, (int, np.integer)):
+            return self.cameras[key]
+        try:
+            return self._by_name[key]
+        except KeyError:
+            raise KeyError(f"no camera {key!r} in the rig; have {list(self._by_name)}") from None
+
+    def __iter__(self) -> Iterator[RigCamera]:
+        return iter(self.cameras)
+
+    def __len__(self) -> int:
+        return len(self.cameras)
+
+    def __repr__(self) -> str:
+        return f"Rig({list(self._by_name)})"
+
+
+def _cameras_of(sample: Mapping[str, Any]) -> Mapping[str, Any]:
+    if not isinstance(sample, Mapping):
+        raise TypeError(f"a rig sample must be a dict, got {type(sample).__name__}")
+    cams = sample.get("cameras")
+    if not isinstance(cams, Mapping) or not cams:
+        raise ValueError("a rig sample needs sample['cameras']: a non-empty dict of camera name -> camera dict")
+    return cams
+
+
+class RigTransform:
+    """One rotation about its optical centre per camera of a rig.
+
+    Args:
+        rig: the source :class:`Rig`.
+        transforms: camera name -> :class:`CameraTransform` (a rotation whose ``src`` is that
+            camera); cameras left out get the identity.
+
+    ``T.dst`` is the rig after the turn: each camera's new :class:`Camera` and extrinsics
+    (``<frame>2cam' = R4 @ <frame>2cam``, ``cam2<frame>' = cam2<frame> @ R4^T``).
+    """
+
+    def __init__(self, rig: Rig, transforms: Mapping[str, CameraTransform] | None = None) -> None:
+        if not isinstance(rig, Rig):
+            raise TypeError(f"rig must be a camrot.rig.Rig, got {type(rig).__name__}")
+        transforms = dict(transforms or {})
+        for name in transforms:
+            if name not in rig.names:
+                raise KeyError(f"transform for camera {name!r}, which is not in the rig {list(rig.names)}")
+        Ts = {}
+        for c in rig:
+            T = transforms.get(c.name) or identity(c.camera)
+            if not isinstance(T, CameraTransform):
+                raise TypeError(f"camera {c.name!r}: expected a CameraTransform, got {type(T).__name__}")
+            if not T.src.isclose(c.camera, 1e-9):
+                raise ValueError(f"camera {c.name!r}: the transform's source camera {T.src} is not the rig's {c.camera}")
+            if not is_rotation(T.R):
+                raise ValueError(f"camera {c.name!r}: a rig transform turns cameras (R in SO(3)); mirrors and "
+                                 "general linear maps would make the extrinsics non-rigid")
+            Ts[c.name] = T
+        self.src = rig
+        self.transforms: Mapping[str, CameraTransform] = MappingProxyType(Ts)
+        self.dst = Rig([RigCamera(c.name, Ts[c.name].dst,
+                                  {k: turn_extrinsic(k, Ts[c.name].R, E) for k, E in c.extrinsics.items()})
+                        for c in rig])
+
+    def __getitem__(self, name: str) -> CameraTransform:
+        try:
+            return self.transforms[name]
+        except KeyError:
+            raise KeyError(f"no camera {name!r} in the rig; have {list(self.transforms)}") from None
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.src.names
+
+    @property
+    def is_identity(self) -> bool:
+        return all(T.is_identity for T in self.transforms.values())
+
+    def inverse(self) -> "RigTransform":
+        """The rig transform that turns every camera back (``dst`` -> ``src``)."""
+        return RigTransform(self.dst, {n: T.inverse() for n, T in self.transforms.items()})
+
+    def __repr__(self) -> str:
+        return f"RigTransform({ {n: np.round(T.R, 4).tolist() for n, T in self.transforms.items() if not T.is_identity} })"
+
+    # -- the sample ---------------------------------------------------------------------------
+    def apply(self, sample: Mapping[str, Any], box_mode: BoxMode = "keep_yaw", error_tol: float = 1e-6,
+              depth_from_points: bool = False, **options: Any) -> dict:
+        """Apply to a framework-neutral rig sample (module docstring); returns a new dict.
+
+        Per camera: ``image`` and every key of the single-camera targets table, ``K``, every
+        extrinsic, ``lidar2img`` (``K'4 @ lidar2cam'``), ``instances`` (see :func:`camera_labels`),
+        plus ``valid_mask`` and ``transform``; with ``depth_from_points`` also ``lidar_depth``, the
+        sparse depth map of ``sample['points']`` under the new ``lidar2img``. A camera whose
+        transform is the identity is copied exactly. Sample-level keys pass through unchanged.
+        The input is never mutated.
+        """
+        cams = _cameras_of(sample)
+        if set(cams) != set(self.names):
+            raise ValueError(f"the sample's cameras {sorted(cams)} are not the rig's {sorted(self.names)}")
+        src = Rig.from_sample(sample)
+        boxes = sample.get("boxes_3d")
+        objects = sample.get("objects") or {}
+        points = sample.get("points")
+        if depth_from_points and points is None:
+            raise ValueError("depth_from_points=True needs sample['points'] (LiDAR frame)")
+        out = dict(sample)
+        out_cams = {}
+        for name in self.names:
+            c, T = src[name], self.transforms[name]
+            if not T.src.isclose(c.camera, 1e-9):
+                raise ValueError(f"camera {name!r}: key 'K' / 'image' do not match the rig transform's camera "
+                                 f"({c.camera} vs {T.src})")
+            out_cams[name] = _apply_camera(name, T, cams[name], c, boxes, objects, box_mode, error_tol,
+                                           points if depth_from_points else None, options)
+        out["cameras"] = out_cams
+        out["rig_transform"] = self
+        return out
+
+
+def _copy(v: Any) -> Any:
+    if isinstance(v, np.ndarray):
+        return v.copy()
+    if isinstance(v, dict):
+        return {k: _copy(x) for k, x in v.items()}
+    return v
+
+
+def _apply_camera(name: str, T: CameraTransform, d: Mapping[str, Any], c: RigCamera, boxes: Any,
+                  objects: Mapping[str, Any], box_mode: BoxMode, error_tol: float, points: Any,
+                  options: Mapping[str, Any]) -> dict:
+    if T.is_identity:
+        out = {k: _copy(v) for k, v in d.items()}
+        out["valid_mask"], out["transform"] = T.valid_mask(), T
+    else:
+        plain = {k: v for k, v in d.items() if k not in _RIG_KEYS and extrinsic_direction(k) is None
+                 and k not in _PROJECTIONS and k != "cam2img"}
+        try:
+            out = apply_to_sample(T, plain, **options)
+        except (TypeError, ValueError) as e:
+            raise type(e)(f"camera {name!r}: {e}") from None
+        for k in d:
+            if k not in out:
+                out[k] = d[k]
+        for k in c.extrinsics:
+            out[k] = turn_extrinsic(k, T.R, c.extrinsics[k])
+        if "cam2img" in d:
+            K_old = np.asarray(d["cam2img"], dtype=np.float64)
+            out["cam2img"] = intrinsics4(T.dst.K)[: K_old.shape[0], : K_old.shape[1]]
+        for k in _PROJECTIONS:
+            if k in d:
+                out[k] = (projection_matrix(T.dst.K, out["lidar2cam"]) if "lidar2cam" in c.extrinsics
+                          else turn_projection(T.H, _check_projection(name, k, d[k])))
+        if d.get("instances") is not None:
+            out["instances"] = camera_labels(T, d["instances"], boxes=boxes,
+                                             lidar2cam=c.extrinsics.get("lidar2cam"), objects=objects,
+                                             box_mode=box_mode, error_tol=error_tol, camera=name)
+    if points is not None:
+        if "lidar2cam" not in c.extrinsics:
+            raise ValueError(f"camera {name!r}: depth from points needs key 'lidar2cam'")
+        P = projection_matrix(T.dst.K, turn_extrinsic("lidar2cam", T.R, c.extrinsics["lidar2cam"]))
+        out["lidar_depth"] = depth_map_from_points(P, points, T.dst.width, T.dst.height)
+    return out
+
+
+def _check_projection(cam: str, key: str, P: Any) -> np.ndarray:
+    M = np.asarray(P, dtype=np.float64)
+    if M.shape != (4, 4) or not np.all(np.isfinite(M)):
+        raise ValueError(f"camera {cam!r}: {key!r} must be a finite (4, 4) matrix, got shape {M.shape}")
+    return M
+
+
+# -- per-camera labels ------------------------------------------------------------------------------
+
+def _visible(T: CameraTransform, R: np.ndarray, c: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(tight canvas-clipped 2D boxes (n, 4), LABEL_RULE mask (n,)) of cuboids in the new camera frame."""
+    if len(c) == 0:
+        return np.zeros((0, 4)), np.zeros(0, bool)
+    boxes, front = clipped_projection_boxes(T.dst.K, cuboid_corners(R, c, s))
+    boxes = clip_boxes(boxes, *T.dst_size)
+    with np.errstate(invalid="ignore"):
+        area = (boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1])
+    return boxes, front & area & (c[:, 2] > 0)
+
+
+def camera_labels(T: CameraTransform, instances: Mapping[str, Any], boxes: Any = None, lidar2cam: Any = None,
+                  objects: Mapping[str, Any] | None = None, box_mode: BoxMode = "keep_yaw",
+                  error_tol: float = 1e-6, camera: str = "camera") -> dict:
+    """One camera's labels after its turn T (the camera-frame boxes, 2D boxes, centres and depths).
+
+    Args:
+        T: the camera's :class:`CameraTransform` (a rotation).
+        instances: the old labels, per-object arrays: ``bbox_3d`` (n, 7) camera boxes ``x, y, z``
+            (box centre), ``l, h, w``, ``ry`` (required); optional ``lidar_index`` (n,) (row in
+            ``boxes``), ``bbox``, ``center_2d``, ``depth`` (recomputed) and any other per-object
+            arrays (``bbox_label``, ``velocity``...), kept with their object.
+        boxes, lidar2cam: the sample's LiDAR boxes (M, >=7) (mmdet3d layout, box centre) and this
+            camera's *old* ``lidar2cam``: objects that enter the view come from them.
+        objects: per-object arrays (M, ...) of the LiDAR boxes, for the fields of entering objects.
+        box_mode: yaw-only fit of the turned boxes (``keep_yaw``, ``refit``, ``error``; geometry.yaw).
+        error_tol: corner error [m] that ``box_mode='error'`` tolerates.
+
+    Returns:
+        the new per-object arrays: ``bbox_3d`` (yaw-only fit), ``R``, ``center``, ``size`` (the
+        exact cuboid, camera frame), ``bbox`` (tight box of the exact cuboid, clipped to the
+        canvas), ``center_2d`` (K' centre), ``depth`` (centre z), ``corner_error`` [m] of the fit,
+        ``lidar_index`` (-1: not matched), ``entered`` (bool), and the other fields. Which objects
+        remain follows :data:`LABEL_RULE`; entering objects' extra fields come from ``objects``
+        (missing ones: -1 for integers, NaN otherwise).
+    """
+    if not isinstance(instances, Mapping) or "bbox_3d" not in instances:
+        raise ValueError(f"camera {camera!r}: key 'instances' must be a dict with 'bbox_3d' (n, 7)")
+    b3 = np.asarray(instances["bbox_3d"], dtype=np.float64)
+    n = 0 if b3.size == 0 else len(b3)
+    if n and (b3.ndim != 2 or b3.shape[1] < 7):
+        raise ValueError(f"camera {camera!r}: instances 'bbox_3d' must have shape (n, 7), got {b3.shape}")
+    b3 = b3[:, :7] if n else np.zeros((0, 7))
+    fields = {}
+    for k, v in instances.items():
+        a = np.asarray(v)
+        if k != "bbox_3d" and (a.ndim == 0 or len(a) != n):
+            raise ValueError(f"camera {camera!r}: instances {k!r} has {0 if a.ndim == 0 else len(a)} rows, "
+                             f"'bbox_3d' has {n}")
+        fields[k] = a
+    R0, c0, s0 = camera_boxes_to_cuboids(b3) if n else (np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3)))
+    idx = np.asarray(instances.get("lidar_index", np.full(n, -1)), dtype=np.int64)
+    R1, c1, s1 = T.apply_cuboids(R0, c0, s0) if n else (R0, c0, s0)
+    entered = np.zeros(n, bool)
+
+    # objects that may enter: LiDAR boxes not among this camera's instances
+    if boxes is not None and lidar2cam is not None and len(np.asarray(boxes)):
+        RL, cL, sL = lidar_boxes_to_cuboids(boxes)
+        RL, cL = transform_cuboids(lidar2cam, RL, cL)      # old camera frame
+        if n and (idx < 0).any():
+            dist = np.linalg.norm(c0[idx < 0, None] - cL[None], axis=-1)
+            j = dist.argmin(1)
+            idx = idx.copy()
+            idx[idx < 0] = np.where(dist[np.arange(len(j)), j] < MATCH_TOL, j, -1)
+        new = np.setdiff1d(np.arange(len(cL)), idx)
+        Rn, cn, sn = T.apply_cuboids(RL[new], cL[new], sL[new]) if len(new) else (RL[:0], cL[:0], sL[:0])
+        _, vis_new = _visible(T, Rn, cn, sn)
+        new = new[vis_new]
+        R1, c1, s1 = np.concatenate([R1, Rn[vis_new]]), np.concatenate([c1, cn[vis_new]]), np.concatenate([s1, sn[vis_new]])
+        idx = np.concatenate([idx, new])
+        entered = np.concatenate([entered, np.ones(len(new), bool)])
+        objects = objects or {}
+        for k, a in list(fields.items()):
+            if k in ("bbox_3d", "lidar_index", "bbox", "center_2d", "depth"):
+                continue
+            if k in objects:
+                extra = np.asarray(objects[k])[new]
+            else:
+                extra = np.full((len(new),) + a.shape[1:], -1 if np.issubdtype(a.dtype, np.integer) else np.nan,
+                                dtype=a.dtype if a.dtype != bool else np.float64)
+            fields[k] = np.concatenate([a, extra.astype(a.dtype, copy=False)]) if a.dtype != object else \
+                np.concatenate([a, extra.astype(object)])
+
+    bbox, keep = _visible(T, R1, c1, s1)
+    if box_mode not in ("keep_yaw", "refit", "error"):
+        raise ValueError(f"box_mode must be 'keep_yaw', 'refit' or 'error', got {box_mode!r}")
+    ry, c_fit, s_fit, err = yaw_only_fit_camera(R1, c1, s1, box_mode) if len(c1) else (
+        np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0))
+    if box_mode == "error" and keep.any() and err[keep].max() > error_tol:
+        raise ValueError(f"camera {camera!r} (box_mode='error'): the turn tilts yaw-only boxes by up to "
+                         f"{err[keep].max():.4f} m at a corner (tolerance {error_tol} m); use 'keep_yaw' or 'refit'")
+    uv = T.dst.project(c1)[0] if len(c1) else np.zeros((0, 2))
+    ry = (ry + np.pi) % (2 * np.pi) - np.pi
+    bbox_3d = np.concatenate([c_fit, s_fit, ry[:, None]], 1)
+    out = {k: a[keep] for k, a in fields.items() if k not in ("bbox_3d", "lidar_index", "bbox", "center_2d", "depth")}
+    out.update(bbox_3d=bbox_3d[keep], R=R1[keep], center=c1[keep], size=s1[keep], bbox=bbox[keep],
+               center_2d=uv[keep], depth=c1[keep, 2], corner_error=err[keep], lidar_index=idx[keep],
+               entered=entered[keep])
+    return out
+
+
+def moved_pixel_depth(T: CameraTransform, uv: Any, depth: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels (n, 2) with z-depth (n,) -> new pixels and depths after the turn, without 3D boxes:
+    ``p' ≃ H p`` and ``z' = z (R K^-1 p)_z`` (conventions.md: update rules, z-depth)."""
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    z = np.asarray(depth, dtype=np.float64).reshape(-1)
+    uv2, w = apply_homography(T.H, uv)
+    return uv2, update_depth(z, 1.0 / w)  # w = (R K^-1 p)_z is 1 / (the inverse map's w at p')
+
+
+# -- factories and the random policy ----------------------------------------------------------------
+
+def rig_rotation(rig: Rig, angles: Mapping[str, Sequence[float] | Mapping[str, float]],
+                 canvas: CanvasPolicy = "expand", max_canvas: float = 3.0,
+                 on_overflow: Overflow = "error") -> RigTransform:
+    """A rig transform from per-camera angles: ``{name: (yaw, pitch, roll)}`` or ``{name: {'yaw': ...}}``
+    (degrees, conventions.md: camera motion signs). Cameras left out stay unchanged."""
+    Ts = {}
+    for name, a in angles.items():
+        cam = rig[name].camera
+        kw = dict(a) if isinstance(a, Mapping) else dict(zip(("yaw", "pitch", "roll"), a))
+        Ts[name] = rotation(cam, **kw, canvas=canvas, max_canvas=max_canvas, on_overflow=on_overflow)
+    return RigTransform(rig, Ts)
+
+
+class RandomRigRotation:
+    """Randomly turn each camera of a rig about its optical centre.
+
+    Args:
+        yaw, pitch, roll, p: as :class:`camrot.RandomCameraRotation` (degrees; probability of firing).
+        shared: ``False`` (default): every camera draws on its own; ``True``: one draw (fired and
+            angles) for all cameras, each turning by the same camera-motion angles in its own frame.
+        canvas, max_canvas, on_overflow: the canvas of each fired camera (see :func:`camrot.rotation`).
+        seed: int for a reproducible, DataLoader-worker-safe stream (as RandomCameraRotation), or None.
+
+    ``aug(sample, key=i)`` makes the draws depend on (seed, key, camera name) alone: reproducible in
+    any worker and order, and a camera's draw does not change when other cameras are added.
+    """
+
+    def __init__(self, yaw: AngleRange = 0.0, pitch: AngleRange = 0.0, roll: AngleRange = 0.0, p: float = 1.0,
+                 shared: bool = False, canvas: CanvasPolicy = "expand", max_canvas: float = 3.0,
+                 on_overflow: Overflow = "error", box_mode: BoxMode = "keep_yaw", error_tol: float = 1e-6,
+                 seed: int | None = None) -> None:
+        self.policy = RandomCameraRotation(yaw=yaw, pitch=pitch, roll=roll, p=p, canvas=canvas,
+                                           max_canvas=max_canvas, on_overflow=on_overflow, seed=seed)
+        if box_mode not in ("keep_yaw", "refit", "error"):
+            raise ValueError(f"box_mode must be 'keep_yaw', 'refit' or 'error', got {box_mode!r}")
+        self.shared, self.box_mode, self.error_tol, self.seed = bool(shared), box_mode, error_tol, seed
+
+    def rng_for(self, key: int, camera: str) -> np.random.Generator:
+        """The generator of one camera's draw for sample ``key``: determined by (seed, key, camera) alone."""
+        tag = 0 if self.shared else zlib.crc32(camera.encode())
+        return np.random.default_rng(np.random.SeedSequence([0 if self.seed is None else int(self.seed), int(key), tag]))
+
+    def sample_params(self, rig: Rig, key: int | None = None,
+                      rng: np.random.Generator | None = None) -> dict[str, RandomCameraRotation.Params]:
+        """Draw each camera's (fired, yaw, pitch, roll); the mirror of the single-camera policy is never used."""
+        out = {}
+        shared = None
+        for c in rig:
+            if self.shared and shared is not None:
+                out[c.name] = shared
+                continue
+            g = rng if rng is not None else (self.rng_for(key, c.name) if key is not None else None)
+            prm = self.policy.sample_params(g)
+            out[c.name] = shared = RandomCameraRotation.Params(prm.fired, prm.yaw, prm.pitch, prm.roll, False)
+        return out
+
+    def sample_transform(self, rig: Rig, key: int | None = None,
+                         rng: np.random.Generator | None = None) -> RigTransform:
+        """A :class:`RigTransform` for ``rig`` (cameras that do not fire keep their camera and canvas)."""
+        prm = self.sample_params(rig, key, rng)
+        return RigTransform(rig, {c.name: self.policy.build(c.camera, prm[c.name]) for c in rig})
+
+    def __call__(self, sample: Mapping[str, Any], key: int | None = None, rng: np.random.Generator | None = None,
+                 depth_from_points: bool = False) -> dict:
+        rig = Rig.from_sample(sample)
+        T = self.sample_transform(rig, key, rng)
+        return T.apply(sample, box_mode=self.box_mode, error_tol=self.error_tol, depth_from_points=depth_from_points)
+
+    def __repr__(self) -> str:
+        p = self.policy
+        return (f"RandomRigRotation(yaw={p.yaw}, pitch={p.pitch}, roll={p.roll}, p={p.p}, shared={self.shared}, "
+                f"canvas={p.canvas!r}, seed={self.seed})")
