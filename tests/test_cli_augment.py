@@ -177,8 +177,8 @@ def test_failure_is_reported_and_skipped(camrot_data: Path, tmp_path: Path, caps
         p.chmod(0o755 if p.is_dir() else 0o644)
     (src / "training" / "image_2" / "000000.png").write_bytes(b"not a png")
     out = tmp_path / "out"
-    assert _augment(src, out, "--copies", "2", "--workers", "1") == 0
+    assert _augment(src, out, "--copies", "2", "--workers", "1") == 1   # a failed unit fails the run
     err = capsys.readouterr().err
-    assert "00000000" in err and "failed" in err
+    assert "00000000" in err and "failed" in err and "FAILED: 2 of 4 images failed (00000000, 01000000)" in err
     assert (out / "training" / "image_2" / "00000001.png").exists()
     assert not (out / "training" / "image_2" / "00000000.png").exists()

@@ -37,6 +37,7 @@ from typing import Any, Literal, Sequence
 
 import numpy as np
 
+from ..geometry.boxes import box_truncation
 from ..geometry.cuboids import clipped_projection_boxes, cuboid_corners, omni3d_extent
 from ..geometry.virtual import VIRTUAL_FOCAL, from_virtual_depth, to_virtual_depth
 from ..io.omni3d import UNKNOWN, image_camera, is_unknown
@@ -169,8 +170,7 @@ def transform_annotation(anno: dict, T: CameraTransform, *, near: float = 0.05,
             a["bbox2D_proj"] = _list(proj[0])
             trunc, ok = clip_to_canvas(proj, W, H, box_bounds)
             in_canvas = bool(ok[0])
-            full = _area(proj[0])
-            a["truncation"] = float(1.0 - _area(trunc[0]) / full) if full > 0 else 1.0
+            a["truncation"] = float(box_truncation(proj, trunc)[0])
             a["bbox2D_trunc"] = _list(trunc[0]) if in_canvas else [UNKNOWN] * 4
         else:
             in_canvas = False

@@ -31,30 +31,32 @@ import logging
 import os
 import sys
 import time
-import traceback
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
-from typing import Any, Iterable, Iterator
+from typing import Any
 
 import cv2
 import numpy as np
 
 from .. import policy as policies
-from ..geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners
-from ..geometry.rigid import motion_in_frame, rigid
+from ..adapters.kitti import transform_frame
 from ..io import kitti
+from ..io.datasets import kitti_root, omni3d_json, open_dataset
 from ..io.files import atomic_write
 from ..io.frames import read_rgb
 from ..policy import RandomCameraRotation
 from ..transform import CameraTransform
-from ..io.datasets import kitti_root, omni3d_json, open_dataset
+from ._args import finite_float, nonnegative_int, positive_float, positive_int, probability
+from .engine import ENGINES, is_done, run_units
 
 log = logging.getLogger("camrot.cli.augment")
 
 STATE = ".camrot-augment"
 COPY_BITS = 20
 DEFAULT_PRESET = {"kitti": "kitti_mvxnet", "omni3d": "omni3d_sunrgbd"}
+#: rotation probability of an offline copy when --p is not given (the presets' p is for online use)
+OFFLINE_P = 1.0
 
 
 # -- files --------------------------------------------------------------------------
@@ -122,85 +124,29 @@ def stem_of(fmt: str, key: str, copy: int) -> str:
 
 # -- KITTI ------------------------------------------------------------------------------
 
-
 def kitti_unit(ctx: Context, index: int, key: str, copy: int) -> dict:
     cfg, aug = ctx.cfg, ctx.aug
     root = ctx.ds.root
-    f = kitti.load_frame(root, key, with_points=False)
-    cam = f.camera
+    f = kitti.load_frame(root, key, with_points=cfg.lidar == "rig")
     params = aug.sample_params(aug.rng_for(unit_key(index, copy)))
-    T = aug.build(cam, params)
-    A = T.R
-    R_p, t_p = f.rect_to_cam2()               # X_c2 = R_p X_rect + t_p
-    # the new rectified frame turns with camera 2: X_c2' = R_p X_rect' + t_p
-    M = motion_in_frame(A, rigid(R_p, t_p))   # rect -> rect'
-    cal = {k: v.copy() for k, v in f.calib.items()}
-    cal["P2"] = T.dst.K @ np.hstack([R_p, t_p[:, None]])
+    T = aug.build(f.camera, params)
+    res = transform_frame(f, T, cfg.lidar)
     velo_src = root / "velodyne" / f"{key}.bin"
-    velo_bytes = None
-    if cfg.lidar == "camera":
-        Minv = np.linalg.inv(M)
-        for k in ("P0", "P1", "P3"):
-            if k in cal:
-                cal[k] = f.calib[k] @ Minv
-        L = kitti.lidar_to_rect(f.calib)
-        R0 = np.eye(4)
-        R0[:3, :3] = f.calib["R0_rect"]
-        cal["Tr_velo_to_cam"] = (np.linalg.inv(R0) @ M @ L)[:3]
-        if velo_src.exists():
-            velo_bytes = velo_src.read_bytes()
-    elif cfg.lidar == "rig":
-        if velo_src.exists():
-            pts = kitti.read_velodyne(velo_src)
-            L = kitti.lidar_to_rect(f.calib)
-            G = np.linalg.inv(L) @ M @ L      # the rig's rotation (M, in rect), in the LiDAR frame
-            out = pts.copy()
-            out[:, :3] = (pts[:, :3].astype(np.float64) @ G[:3, :3].T + G[:3, 3]).astype(np.float32)
-            velo_bytes = out.tobytes()
-    else:
-        raise ValueError(f"lidar must be 'camera' or 'rig', got {cfg.lidar!r}")
-    # labels
-    real = [i for i, o in enumerate(f.objects) if o.type != "DontCare"]
-    c = f.cuboids_cam2()
-    objs: list[kitti.KittiObject | None] = [None] * len(f.objects)
-    full = []
-    err = np.zeros(0)
-    if real:
-        R1, c1, s1 = T.apply_cuboids(c["R"][real], c["center"][real], c["size"][real], free_axis=2)
-        corners = cuboid_corners(R1, c1, s1)
-        proj, front = clipped_projection_boxes(T.dst.K, corners)
-        boxes = np.where(front[:, None], clip_boxes(np.nan_to_num(proj), T.dst.width, T.dst.height), 0.0)
-        R_rect = np.einsum("ji,njk->nik", R_p, R1)          # R_p^T R1
-        c_rect = (c1 - t_p) @ R_p                            # R_p^T (c1 - t_p)
-        new, err = kitti.cuboids_to_objects([f.objects[i] for i in real], R_rect, c_rect, s1, boxes)
-        for j, i in enumerate(real):
-            o = new[j]
-            area = lambda b: max(b[2] - b[0], 0.0) * max(b[3] - b[1], 0.0)  # noqa: E731
-            full_area = area(proj[j]) if front[j] else 0.0
-            trunc = 1.0 if full_area <= 0 else 1.0 - area(boxes[j]) / full_area
-            o.truncated = float(min(1.0, max(f.objects[i].truncated, round(trunc, 2))))
-            objs[i] = o
-            full.append(dict(type=o.type, R=R_rect[j].tolist(), center=c_rect[j].tolist(),
-                             size_lhw=s1[j].tolist(), yaw_refit_corner_error_m=float(err[j]),
-                             in_canvas=bool(area(boxes[j]) > 0)))
-    for i, o in enumerate(f.objects):
-        if objs[i] is None:  # DontCare: only a 2D box; its loose warped bound
-            b, vis = T.apply_boxes2d(o.bbox[None])
-            objs[i] = kitti.KittiObject(o.type, o.truncated, o.occluded, o.alpha,
-                                        np.nan_to_num(b[0]) if vis[0] else np.zeros(4), o.dimensions,
-                                        o.location, o.rotation_y, o.score)
+    velo_bytes = res.points.tobytes() if res.points is not None else (
+        velo_src.read_bytes() if velo_src.exists() else None)
     stem = stem_of("kitti", key, copy)
     out = ctx.out / "training"
     atomic_write(out / "image_2" / f"{stem}.png", encode_image(T.warp_image(f.image), ".png"))
-    atomic_write(out / "calib" / f"{stem}.txt", kitti.format_calib(cal))
-    atomic_write(out / "label_2" / f"{stem}.txt", kitti.format_labels(objs))
+    atomic_write(out / "calib" / f"{stem}.txt", kitti.format_calib(res.calib))
+    atomic_write(out / "label_2" / f"{stem}.txt", kitti.format_labels(res.objects))
     if velo_bytes is not None:
         atomic_write(out / "velodyne" / f"{stem}.bin", velo_bytes)
     if cfg.sidecar:
         side = dict(source=key, copy=copy, transform=_params(params, T), lidar=cfg.lidar,
-                    rect_to_new_rect=M.tolist(), objects=full)
+                    rect_to_new_rect=res.rect_motion.tolist(), objects=res.cuboids_rect)
         atomic_write(out / "label_3d" / f"{stem}.json", json.dumps(side, indent=1))
-    return dict(stem=stem, objects=len(real), yaw_refit_err_max=float(err.max()) if len(err) else 0.0,
+    err = res.yaw_refit_error
+    return dict(stem=stem, objects=len(res.cuboids_rect), yaw_refit_err_max=float(err.max()) if len(err) else 0.0,
                 canvas=[T.dst.width, T.dst.height], fired=params.fired, mirrored=params.mirrored)
 
 
@@ -264,83 +210,12 @@ def omni3d_finish(cfg: Config, units: list[tuple[int, str, int]]) -> Path:
     return path
 
 
-# -- units and engines ------------------------------------------------------------------------
+# -- units ----------------------------------------------------------------------------------------
 
-def run_unit(cfg: Config, index: int, key: str, copy: int) -> dict:
-    """Do one unit unless its done-marker exists; never raises (errors come back in the dict)."""
+def augment_unit(cfg: Config, index: int, key: str, copy: int) -> dict:
+    """One (sample, copy): its transform, its files (atomic); the engine writes its done-marker."""
     ctx = _context(cfg)
-    stem = stem_of(cfg.fmt, key, copy)
-    marker = ctx.out / STATE / "done" / stem
-    if marker.exists():
-        return dict(stem=stem, skipped=True)
-    t0 = time.perf_counter()
-    try:
-        fn = kitti_unit if cfg.fmt == "kitti" else omni3d_unit
-        res = fn(ctx, index, key, copy)
-        atomic_write(marker, json.dumps(res))
-        res["seconds"] = time.perf_counter() - t0
-        return res
-    except Exception as e:  # reported and skipped, never fatal
-        return dict(stem=stem, error=f"{type(e).__name__}: {e}", trace=traceback.format_exc(limit=4))
-
-
-def run_chunk(cfg: Config, units: list[tuple[int, str, int]]) -> list[dict]:
-    return [run_unit(cfg, *u) for u in units]
-
-
-def _chunks(units: list, size: int) -> Iterator[list]:
-    for i in range(0, len(units), size):
-        yield units[i:i + size]
-
-
-def engine_serial(cfg: Config, units: list, progress: Any) -> Iterator[dict]:
-    for u in units:
-        r = run_unit(cfg, *u)
-        progress(1)
-        yield r
-
-
-def engine_local(cfg: Config, units: list, progress: Any, workers: int, chunk: int) -> Iterator[dict]:
-    import multiprocessing as mp
-
-    # spawn/forkserver: a clean interpreter per worker (fork after threads is unsafe)
-    method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method)) as ex:
-        pending = {ex.submit(run_chunk, cfg, c): len(c) for c in _chunks(units, chunk)}
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in done:
-                n = pending.pop(fut)
-                progress(n)
-                yield from fut.result()
-
-
-def engine_ray(cfg: Config, units: list, progress: Any, address: str | None, num_cpus: int | None,
-               chunk: int) -> Iterator[dict]:
-    try:
-        import ray
-    except ImportError as e:
-        raise SystemExit("camrot augment --engine ray needs Ray: pip install 'camrot[ray]'") from e
-    started = False
-    if not ray.is_initialized():
-        kw: dict[str, Any] = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
-        if address:
-            kw["address"] = address
-        elif num_cpus:
-            kw["num_cpus"] = num_cpus
-        ray.init(**kw)
-        started = True
-    try:
-        task = ray.remote(num_cpus=1)(run_chunk)
-        refs = {task.remote(cfg, c): len(c) for c in _chunks(units, chunk)}
-        while refs:
-            done, _ = ray.wait(list(refs), num_returns=1)
-            for ref in done:
-                progress(refs.pop(ref))
-                yield from ray.get(ref)
-    finally:
-        if started:
-            ray.shutdown()
+    return (kitti_unit if cfg.fmt == "kitti" else omni3d_unit)(ctx, index, key, copy)
 
 
 class _Progress:
@@ -366,21 +241,44 @@ class _Progress:
 
 # -- command ----------------------------------------------------------------------------------------
 
+def _inside(a: Path, b: Path) -> bool:
+    """a is b or lies inside b (both resolved)."""
+    return a == b or b in a.parents
+
+
+def check_out_dir(dataset: str | Path, source: str | Path, out: str | Path) -> None:
+    """Refuse an output folder that is the dataset or lies inside it (it would overwrite or pollute it)."""
+    o = Path(out).resolve()
+    if o.exists() and not o.is_dir():
+        raise ValueError(f"--out {out} is a file, not a folder")
+    src = Path(source).resolve()
+    for d in {Path(dataset).resolve(), src if src.is_dir() else src.parent}:
+        if _inside(o, d):
+            raise ValueError(f"--out {out} is the dataset folder {d} or inside it; write the augmented copy "
+                             "to a new folder outside the dataset (see docs/cli.md for merging it)")
+
+
 def make_config(args: argparse.Namespace) -> Config:
+    """Validate everything (dataset, output folder, policy) and build the run's config; no file is written."""
     ds = open_dataset(args.dataset, args.format, with_points=False)
     if ds.fmt not in ("kitti", "omni3d"):
         raise ValueError(f"camrot augment writes KITTI or Omni3D datasets; {args.dataset} is {ds.fmt}")
+    if not ds.keys:
+        raise ValueError(f"{args.dataset}: the {ds.fmt} dataset holds no samples")
     preset = args.preset or DEFAULT_PRESET[ds.fmt]
     pol = policies.preset(preset)
-    d = dict(yaw=list(pol.yaw), pitch=list(pol.pitch), roll=list(pol.roll), p=pol.p, mirror=pol.mirror)
+    d = dict(yaw=list(pol.yaw), pitch=list(pol.pitch), roll=list(pol.roll), p=OFFLINE_P, mirror=pol.mirror)
     for k in ("yaw", "pitch", "roll", "p", "mirror"):
         v = getattr(args, k)
         if v is not None:
             d[k] = [-abs(v), abs(v)] if k in ("yaw", "pitch", "roll") else v
     d.update(canvas=args.canvas, max_canvas=args.max_canvas, on_overflow="clamp", free_axis=2)
     src = str(kitti_root(args.dataset) if ds.fmt == "kitti" else omni3d_json(args.dataset))
-    return Config(os.path.abspath(src), ds.fmt, os.path.abspath(args.out), args.copies, args.seed, d, args.lidar,
-                  not args.no_sidecar)
+    check_out_dir(args.dataset, src, args.out)
+    cfg = Config(os.path.abspath(src), ds.fmt, os.path.abspath(args.out), args.copies, args.seed, d, args.lidar,
+                 not args.no_sidecar)
+    cfg.make_policy()  # a bad policy is refused here, before the output folder is touched
+    return cfg
 
 
 def _clean_temps(out: Path) -> int:
@@ -391,70 +289,81 @@ def _clean_temps(out: Path) -> int:
     return n
 
 
-def augment(cfg: Config, engine: str = "local", workers: int | None = None, limit: int | None = None,
-            progress: bool = True, ray_address: str | None = None, ray_cpus: int | None = None,
-            chunk: int = 4) -> dict:
-    """Run (or resume) an augmentation; returns the summary dict."""
-    out = Path(cfg.out)
-    state = out / STATE
-    cfg_path = state / "config.json"
+def _start_run(cfg: Config) -> bool:
+    """Write the run's config, or check it against the one in the folder; True if this resumes a run."""
+    cfg_path = Path(cfg.out) / STATE / "config.json"
     if cfg_path.exists():
         old = json.loads(cfg_path.read_text())
         old.pop("out", None)
         if old != {k: v for k, v in json.loads(cfg.to_json()).items() if k != "out"}:
-            raise ValueError(f"{out} holds a run with other options ({cfg_path}); use a new --out or delete it")
-        resumed = True
-    else:
-        resumed = False
-        atomic_write(cfg_path, cfg.to_json())
+            raise ValueError(f"{cfg.out} holds a run with other options ({cfg_path}); use a new --out or delete it")
+        return True
+    atomic_write(cfg_path, cfg.to_json())
+    return False
+
+
+def augment(cfg: Config, engine: str = "local", workers: int | None = None, limit: int | None = None,
+            progress: bool = True, ray_address: str | None = None, ray_cpus: int | None = None,
+            chunk: int = 4) -> dict:
+    """Run (or resume) an augmentation; returns the summary dict.
+
+    Ctrl-C stops handing out work, lets the units in flight finish, writes the summary and
+    re-raises KeyboardInterrupt; a rerun of the same command resumes.
+    """
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    for name, v, lo in (("chunk", chunk, 1), ("workers", workers, 1), ("limit", limit, 1), ("ray_cpus", ray_cpus, 1)):
+        if v is not None and v < lo:
+            raise ValueError(f"{name} must be >= {lo}, got {v}")
+    cfg.make_policy()
+    out = Path(cfg.out)
+    state = out / STATE
+    ds = open_dataset(cfg.dataset, cfg.fmt, with_points=False)
+    keys = ds.keys[:limit] if limit else ds.keys
+    resumed = _start_run(cfg)
     stale = _clean_temps(out)
     if stale:
         log.info("removed %d temp files of an interrupted run", stale)
-    ds = open_dataset(cfg.dataset, cfg.fmt, with_points=False)
-    keys = ds.keys[:limit] if limit else ds.keys
-    units = [(i, k, c) for i, k in enumerate(keys) for c in range(cfg.copies)]
+    units = [(stem_of(cfg.fmt, k, c), (i, k, c)) for i, k in enumerate(keys) for c in range(cfg.copies)]
     done_dir = state / "done"
-    todo = [u for u in units if not (done_dir / stem_of(cfg.fmt, u[1], u[2])).exists()]
+    n_done0 = sum(is_done(done_dir, name) for name, _ in units)
     t0 = time.perf_counter()
-    bar = _Progress(len(units), len(units) - len(todo), progress)
+    bar = _Progress(len(units), n_done0, progress)
     results: list[dict] = []
+    interrupted = False
     try:
-        if not todo:
-            gen: Iterable[dict] = []
-        elif engine == "ray":
-            gen = engine_ray(cfg, todo, bar, ray_address, ray_cpus, chunk)
-        elif workers is not None and workers <= 1:
-            gen = engine_serial(cfg, todo, bar)
-        elif engine == "local":
-            gen = engine_local(cfg, todo, bar, workers or min(os.cpu_count() or 1, 8), chunk)
-        else:
-            raise ValueError(f"engine must be 'local' or 'ray', got {engine!r}")
-        for r in gen:
+        for r in run_units(partial(augment_unit, cfg), units, done_dir, engine=engine, workers=workers,
+                           chunk=chunk, progress=bar, ray_address=ray_address, ray_cpus=ray_cpus):
             results.append(r)
             if "error" in r:
-                log.error("%s failed: %s", r["stem"], r["error"])
+                log.error("%s failed: %s", r["name"], r["error"])
                 log.debug("%s", r.get("trace", ""))
+    except KeyboardInterrupt:
+        interrupted = True
     finally:
         bar.close()
     wall = time.perf_counter() - t0
     failed = [r for r in results if "error" in r]
     done_now = [r for r in results if "error" not in r and not r.get("skipped")]
-    all_done = [u for u in units if (done_dir / stem_of(cfg.fmt, u[1], u[2])).exists()]
+    all_done = [(name, u) for name, u in units if is_done(done_dir, name)]
     summary: dict[str, Any] = dict(units=len(units), done=len(all_done), written_now=len(done_now),
-                                   resumed=resumed, failed=[dict(stem=r["stem"], error=r["error"]) for r in failed],
+                                   resumed=resumed, interrupted=interrupted,
+                                   failed=[dict(stem=r["name"], error=r["error"]) for r in failed],
                                    seconds=wall, images_per_s=len(done_now) / wall if wall > 0 and done_now else 0.0)
     if cfg.fmt == "kitti":
-        stems = sorted(stem_of("kitti", k, c) for _, k, c in all_done)
+        stems = sorted(name for name, _ in all_done)
         atomic_write(out / "ImageSets" / "train.txt", "".join(s + "\n" for s in stems))
         errs = [r["yaw_refit_err_max"] for r in done_now if "yaw_refit_err_max" in r]
         if errs:
             summary["yaw_refit_corner_error_m"] = dict(max=max(errs), mean=float(np.mean(errs)))
     elif len(all_done) == len(units):
-        summary["json"] = str(omni3d_finish(cfg, units))
-    else:
+        summary["json"] = str(omni3d_finish(cfg, [u for _, u in units]))
+    elif not interrupted:
         log.warning("Omni3D JSON not written: %d of %d units are missing; rerun to resume",
                     len(units) - len(all_done), len(units))
     atomic_write(state / "summary.json", json.dumps(summary, indent=1))
+    if interrupted:
+        raise KeyboardInterrupt(summary)
     return summary
 
 
@@ -463,9 +372,15 @@ def run(args: argparse.Namespace) -> int:
         cfg = make_config(args)
         s = augment(cfg, args.engine, args.workers, args.limit, not args.no_progress, args.ray_address,
                     args.ray_cpus, args.chunk)
-    except (FileNotFoundError, ValueError) as e:
+    except (FileNotFoundError, NotADirectoryError, ValueError) as e:
         print(f"camrot augment: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as e:
+        s = e.args[0] if e.args and isinstance(e.args[0], dict) else None
+        done = f"{s['done']}/{s['units']} images done; " if s else ""
+        print(f"\ncamrot augment: interrupted ({done}finished files are kept); rerun the same command to resume",
+              file=sys.stderr)
+        return 130
     print(f"camrot augment: {s['done']}/{s['units']} images done ({s['written_now']} now, "
           f"{s['images_per_s']:.1f} img/s{', resumed' if s['resumed'] else ''}) -> {cfg.out}")
     if "yaw_refit_corner_error_m" in s:
@@ -475,36 +390,42 @@ def run(args: argparse.Namespace) -> int:
     for f in s["failed"]:
         print(f"  failed {f['stem']}: {f['error']}", file=sys.stderr)
     if s["failed"]:
-        print(f"camrot augment: {len(s['failed'])} images failed and were skipped; rerun to retry them",
-              file=sys.stderr)
-    return 1 if s["failed"] and not s["written_now"] and s["done"] < s["units"] else 0
+        names = ", ".join(f["stem"] for f in s["failed"][:10]) + (" ..." if len(s["failed"]) > 10 else "")
+        print(f"camrot augment: FAILED: {len(s['failed'])} of {s['units']} images failed ({names}); "
+              "fix them and rerun the same command to retry them", file=sys.stderr)
+        return 1
+    return 0
 
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("augment", help="write an augmented copy of a KITTI or Omni3D dataset",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("dataset", help="KITTI root (or its training/) or an Omni3D folder / .json")
-    p.add_argument("--out", required=True, help="output folder (a rerun with the same options resumes)")
-    p.add_argument("--copies", type=int, default=1, help="augmented copies per sample (default 1)")
+    p.add_argument("--out", required=True, help="output folder, outside the dataset (a rerun with the same "
+                   "options resumes)")
+    p.add_argument("--copies", type=positive_int, default=1, help="augmented copies per sample (default 1)")
     p.add_argument("--format", choices=("kitti", "omni3d"))
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=nonnegative_int, default=0)
     p.add_argument("--preset", choices=sorted(policies.PRESETS),
-                   help="paper preset (default: kitti_mvxnet for KITTI, omni3d_sunrgbd for Omni3D)")
-    p.add_argument("--yaw", type=float, help="max |yaw| in degrees (overrides the preset)")
-    p.add_argument("--pitch", type=float)
-    p.add_argument("--roll", type=float)
-    p.add_argument("--p", type=float, help="probability that the rotation fires")
-    p.add_argument("--mirror", type=float, help="probability of a chirality-safe horizontal mirror")
+                   help="paper preset for the angle ranges and the mirror probability (default: kitti_mvxnet for "
+                   "KITTI, omni3d_sunrgbd for Omni3D)")
+    p.add_argument("--yaw", type=finite_float, help="max |yaw| in degrees (overrides the preset)")
+    p.add_argument("--pitch", type=finite_float)
+    p.add_argument("--roll", type=finite_float)
+    p.add_argument("--p", type=probability, help=f"probability that the rotation fires (default {OFFLINE_P:g}: "
+                   "offline, an unrotated copy only duplicates the original)")
+    p.add_argument("--mirror", type=probability, help="probability of a chirality-safe horizontal mirror")
     p.add_argument("--canvas", choices=("expand", "same", "valid"), default="expand")
-    p.add_argument("--max-canvas", type=float, default=3.0, help="canvas bound, x source size; clamped (default 3)")
+    p.add_argument("--max-canvas", type=positive_float, default=3.0,
+                   help="canvas bound, x source size; clamped (default 3)")
     p.add_argument("--lidar", choices=("camera", "rig"), default="camera",
                    help="KITTI LiDAR: 'camera' keeps the points and updates Tr_velo_to_cam; 'rig' rotates them")
     p.add_argument("--no-sidecar", action="store_true", help="KITTI: no label_3d/*.json with full rotations")
-    p.add_argument("--engine", choices=("local", "ray"), default="local")
-    p.add_argument("--workers", type=int, help="local processes (default min(CPUs, 8); 1 = in this process)")
-    p.add_argument("--chunk", type=int, default=4, help="images per task (default 4)")
+    p.add_argument("--engine", choices=ENGINES, default="local")
+    p.add_argument("--workers", type=positive_int, help="local processes (default min(CPUs, 8); 1 = in this process)")
+    p.add_argument("--chunk", type=positive_int, default=4, help="images per task (default 4)")
     p.add_argument("--ray-address", help="Ray cluster address (default: start a local Ray)")
-    p.add_argument("--ray-cpus", type=int, help="CPUs of the local Ray started by --engine ray")
-    p.add_argument("--limit", type=int, help="only the first N samples")
+    p.add_argument("--ray-cpus", type=positive_int, help="CPUs of the local Ray started by --engine ray")
+    p.add_argument("--limit", type=positive_int, help="only the first N samples")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

@@ -50,6 +50,7 @@ class Sample:
 # -- KITTI ------------------------------------------------------------------------
 
 def kitti_root(path: str | Path) -> Path:
+    """The KITTI split folder holding image_2/ and calib/: ``path`` itself, or its training/ (or testing/)."""
     p = Path(path)
     for cand in (p, p / "training", p / "testing"):
         if (cand / "image_2").is_dir() and (cand / "calib").is_dir():
@@ -57,12 +58,20 @@ def kitti_root(path: str | Path) -> Path:
     raise FileNotFoundError(f"{path}: no KITTI layout (image_2/ and calib/) found")
 
 
+def kitti_keys(root: Path) -> list[str]:
+    """Every frame of a KITTI split: the stems of image_2/ images and of calib/ files (a frame missing one of
+    them is listed, so that reading it reports what is missing)."""
+    stems = {p.stem for p in (root / "calib").glob("*.txt")}
+    stems |= {p.stem for ext in kitti.IMAGE_EXTS for p in (root / "image_2").glob(f"*{ext}")}
+    return sorted(s for s in stems if not s.startswith("."))
+
+
 class KittiDataset:
     fmt = "kitti"
 
     def __init__(self, path: str | Path, with_points: bool = True) -> None:
         self.root = kitti_root(path)
-        self.keys = kitti.list_frames(self.root)
+        self.keys = kitti_keys(self.root)
         self.with_points = with_points
 
     def load(self, key: str) -> Sample:
@@ -79,20 +88,34 @@ class KittiDataset:
 
 # -- Omni3D JSON ------------------------------------------------------------------
 
+def read_json(path: Path) -> Any:
+    """The parsed JSON file; ValueError naming the file if it is not JSON."""
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"{path}: not a JSON file ({e})") from None
+
+
+def _is_omni3d(d: Any) -> bool:
+    return isinstance(d, dict) and "images" in d and "annotations" in d
+
+
 def omni3d_json(path: str | Path) -> Path:
+    """The Omni3D JSON of ``path``: the file itself, or the folder's *.json with images and annotations."""
     p = Path(path)
     if p.is_file():
+        if p.suffix.lower() != ".json" or not _is_omni3d(read_json(p)):
+            raise FileNotFoundError(f"{path} is a file, not an Omni3D JSON (with 'images' and 'annotations') "
+                                    "or a dataset folder")
         return p
     for j in sorted(p.glob("*.json")):
         try:
-            with open(j) as fh:
+            with open(j, encoding="utf-8") as fh:
                 head = fh.read(4096)
-        except OSError:
+        except (OSError, UnicodeDecodeError):
             continue
-        if '"images"' in head or '"info"' in head:
-            d = json.loads(j.read_text())
-            if isinstance(d, dict) and "images" in d and "annotations" in d:
-                return j
+        if ('"images"' in head or '"info"' in head) and _is_omni3d(read_json(j)):
+            return j
     raise FileNotFoundError(f"{path}: no Omni3D JSON (with 'images' and 'annotations') found")
 
 
@@ -141,6 +164,7 @@ class NYUDataset:
         self.index = p if p.is_file() else p / "nyu_annotations.json"
         if not self.index.exists():
             raise FileNotFoundError(f"{path}: no nyu_annotations.json found")
+        read_json(self.index)  # a clear error for a file that is not JSON
         self.files = nyu.read_annotations(self.index)
         self.keys = [Path(f["rgb"]).stem for f in self.files]
         self.by_key = {k: i for i, k in enumerate(self.keys)}
@@ -154,21 +178,25 @@ class NYUDataset:
 def detect_format(path: str | Path) -> str:
     """'kitti', 'omni3d' or 'nyu' from the files at ``path``."""
     p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(f"{path}: no such file or folder")
     if p.is_dir() and (p / "nyu_annotations.json").exists():
         return "nyu"
-    try:
-        kitti_root(p)
-        return "kitti"
-    except FileNotFoundError:
-        pass
+    if p.is_dir():
+        try:
+            kitti_root(p)
+            return "kitti"
+        except FileNotFoundError:
+            pass
     try:
         omni3d_json(p)
         return "omni3d"
-    except (FileNotFoundError, json.JSONDecodeError):
+    except FileNotFoundError:
         pass
-    if p.is_file() and p.suffix == ".json" and "files" in json.loads(p.read_text()):
+    if p.is_file() and p.suffix.lower() == ".json" and isinstance(d := read_json(p), dict) and "files" in d:
         return "nyu"
-    raise FileNotFoundError(f"{path}: not a KITTI (image_2/, calib/), Omni3D (*.json with images and "
+    what = "is a file, not a dataset folder" if p.is_file() else "is not a dataset"
+    raise FileNotFoundError(f"{path} {what}: expected a KITTI (image_2/, calib/), Omni3D (*.json with images and "
                             "annotations) or NYU (nyu_annotations.json) dataset; pass --format to force one")
 
 

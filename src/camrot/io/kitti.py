@@ -92,11 +92,21 @@ def format_labels(objs: list[KittiObject]) -> str:
 
 
 def read_velodyne(path: PathLike) -> np.ndarray:
-    """(N, 4) float32: x, y, z, reflectance in the LiDAR frame."""
-    a = np.fromfile(path, dtype=np.float32)
-    if a.size % 4:
-        raise ValueError(f"{path}: size {a.size} is not a multiple of 4 floats")
-    return a.reshape(-1, 4)
+    """(N, 4) float32: x, y, z, reflectance in the LiDAR frame.
+
+    ValueError naming the file if its size is not a multiple of 16 bytes (a truncated or foreign
+    file) or if x, y, z are not all finite (garbage bytes).
+    """
+    size = os.path.getsize(path)
+    if size % 16:
+        raise ValueError(f"{path}: {size} bytes is not a multiple of 16 (float32 x, y, z, reflectance per "
+                         "point): a truncated or foreign velodyne file")
+    a = np.fromfile(path, dtype=np.float32).reshape(-1, 4)
+    bad = ~np.isfinite(a[:, :3]).all(1)
+    if bad.any():
+        raise ValueError(f"{path}: {int(bad.sum())} of {len(a)} points have non-finite x, y, z (not a KITTI "
+                         "velodyne file?)")
+    return a
 
 
 read_image = read_rgb  #: RGB uint8 (H, W, 3) of an image file
@@ -189,13 +199,25 @@ class KittiFrame:
 def load_frame(root: PathLike, index: str, with_points: bool = True) -> KittiFrame:
     """Load ``root/{image_2,calib,label_2,velodyne}/<index>.*`` (root is e.g. ``kitti/training``)."""
     root = Path(root)
-    img = read_image(root / "image_2" / f"{index}.png")
+    img = read_image(image_file(root, index))
     calib = read_calib(root / "calib" / f"{index}.txt")
     lab = root / "label_2" / f"{index}.txt"
     objs = read_labels(lab) if lab.exists() else []
     velo = root / "velodyne" / f"{index}.bin"
     pts = read_velodyne(velo) if with_points and velo.exists() else None
     return KittiFrame(index, img, calib, objs, pts)
+
+
+IMAGE_EXTS = (".png", ".jpg", ".jpeg")
+
+
+def image_file(root: PathLike, index: str) -> Path:
+    """``root/image_2/<index>.png`` (KITTI's own), else a .jpg / .jpeg of that name if there is one."""
+    base = Path(root) / "image_2"
+    for ext in IMAGE_EXTS:
+        if (base / f"{index}{ext}").exists():
+            return base / f"{index}{ext}"
+    return base / f"{index}.png"
 
 
 def list_frames(root: PathLike) -> list[str]:
