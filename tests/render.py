@@ -11,13 +11,15 @@ import numpy as np
 from camrot.geometry import rot_x, rot_y
 
 
-def _texture(X: np.ndarray, tint: np.ndarray) -> np.ndarray:
+def _texture(X: np.ndarray, tint: np.ndarray, period: float = 1.8) -> np.ndarray:
     k = np.array([[2.1, 0.7, 1.3], [-0.9, 1.9, 0.6], [1.1, -1.2, 2.3]])
-    return np.clip(tint + 0.3 * np.sin(2 * np.pi * X @ k.T / 1.8), 0, 1)
+    return np.clip(tint + 0.3 * np.sin(2 * np.pi * X @ k.T / period), 0, 1)
 
 
 class Scene:
-    def __init__(self) -> None:
+    def __init__(self, texture_period: float = 1.8) -> None:
+        # texture_period: a longer one suits low angular resolutions (fisheyes)
+        self.period = texture_period
         # planes: (normal n, offset d) with n.X = d, tint
         self.planes = [(np.array([0.0, 1.0, 0.0]), 1.6, np.array([0.45, 0.5, 0.35])),   # ground, y = 1.6 (down)
                        (np.array([0.0, 0.0, 1.0]), 9.0, np.array([0.55, 0.45, 0.5]))]   # wall, z = 9
@@ -43,7 +45,7 @@ class Scene:
                 X = d * t[:, None]
             t_best = np.where(better, t, t_best)
             X_best[better] = X[better]
-            col[better] = _texture(X[better], tint)
+            col[better] = _texture(X[better], tint, self.period)
         for R, c, h, tint in self.boxes:
             o = (-c) @ R  # origin in box frame (R^T (0 - c))
             db = d @ R
@@ -59,7 +61,7 @@ class Scene:
                 X = d * t[:, None]
             t_best = np.where(better, t, t_best)
             X_best[better] = X[better]
-            col[better] = _texture(X[better] - c, tint)
+            col[better] = _texture(X[better] - c, tint, self.period)
         return X_best, col
 
 
@@ -72,3 +74,47 @@ def render(scene: Scene, K: np.ndarray, R: np.ndarray, width: int, height: int) 
     Xc = X @ R.T
     z = np.where(np.isfinite(Xc[:, 2]), Xc[:, 2], 0.0)
     return col.reshape(height, width, 3).astype(np.float32), z.reshape(height, width).astype(np.float32)
+
+
+class RigScene(Scene):
+    """A scene around a vehicle, in the axes of a LiDAR frame (x forward, y left, z up), seen from
+    ``centre`` (a camera's optical centre in that frame, which becomes the origin): a ground plane
+    1.84 m below the LiDAR, four walls 18-24 m away and textured boxes all around, so that each
+    camera of a nuScenes-like rig sees planes and boxes. Render a camera with
+    ``render(RigScene(centre), K, R, w, h)`` where R = lidar2cam[:3, :3]."""
+
+    def __init__(self, centre: np.ndarray) -> None:
+        o = np.asarray(centre, dtype=np.float64)
+        planes = [((0.0, 0.0, 1.0), -1.84, (0.45, 0.5, 0.35)), ((1.0, 0.0, 0.0), 24.0, (0.55, 0.45, 0.5)),
+                  ((-1.0, 0.0, 0.0), 20.0, (0.5, 0.55, 0.45)), ((0.0, 1.0, 0.0), 18.0, (0.4, 0.5, 0.6)),
+                  ((0.0, -1.0, 0.0), 19.0, (0.6, 0.5, 0.4))]
+        self.planes = [(np.array(n), d - float(np.dot(n, o)), np.array(t)) for n, d, t in planes]
+        rz = lambda a: np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+        boxes = [(rz(0.3), (9.0, 1.5, -1.0), (2.2, 0.9, 0.8), (0.6, 0.3, 0.3)),
+                 (rz(-0.6), (6.0, 7.0, -0.9), (1.0, 1.2, 0.9), (0.3, 0.4, 0.65)),
+                 (rz(1.1), (5.0, -7.5, -0.8), (1.5, 0.7, 1.0), (0.3, 0.6, 0.35)),
+                 (rz(0.2) @ rot_x(np.array(0.15)), (-9.0, -1.0, -0.9), (2.0, 1.0, 0.9), (0.65, 0.6, 0.3)),
+                 (rz(-0.4), (-6.0, 6.5, -1.0), (1.1, 0.8, 0.8), (0.6, 0.35, 0.6)),
+                 (rz(0.8), (-5.5, -6.0, -0.7), (0.9, 1.3, 1.1), (0.35, 0.55, 0.6))]
+        self.boxes = [(R, np.array(c) - o, np.array(h), np.array(t)) for R, c, h, t in boxes]
+
+
+def render_rays(scene: Scene, rays: np.ndarray, R: np.ndarray, valid: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Render from per-pixel ray directions (any camera model): rays (H, W, 3) in the camera frame.
+
+    The camera has point transform R (X_cam = R X_src). Returns (image float32 (H, W, 3),
+    z-depth float32 (H, W), range float32 (H, W)); 0 where nothing is hit or ``valid`` is False.
+    """
+    h, w = rays.shape[:2]
+    d = rays.reshape(-1, 3)
+    ok = np.all(np.isfinite(d), 1) if valid is None else valid.reshape(-1) & np.all(np.isfinite(d), 1)
+    d = np.where(ok[:, None], d / np.linalg.norm(np.where(ok[:, None], d, 1.0), axis=1, keepdims=True), 0.0)
+    X, col = scene.cast(np.where(ok[:, None], d, [0.0, 0.0, 1.0]) @ R)
+    Xc = X @ R.T
+    hit = ok & np.all(np.isfinite(Xc), 1)
+    z = np.where(hit, Xc[:, 2], 0.0)
+    rng = np.where(hit, np.linalg.norm(np.where(hit[:, None], Xc, 0.0), axis=1), 0.0)
+    col = np.where(hit[:, None], col, 0.0)
+    return (col.reshape(h, w, 3).astype(np.float32), z.reshape(h, w).astype(np.float32),
+            rng.reshape(h, w).astype(np.float32))

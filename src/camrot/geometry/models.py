@@ -1,0 +1,668 @@
+"""Central camera models beyond the pinhole (docs/camera_models.md): project, unproject, field of view.
+
+Every model is an affine pixel part ``K = [[fx, s, cx], [0, fy, cy], [0, 0, 1]]`` (conventions.md:
+frames and pixels; integer pixels are pixel centres) applied to *model coordinates* ``m`` (2,):
+``[u, v, 1] = K [m, 1]``. The models differ only in how a camera-frame ray maps to ``m``:
+
+- :class:`Pinhole`: ``m = (x, y) / z``.
+- :class:`RadTan`: OpenCV's radial-tangential (Brown-Conrady) model with the rational and
+  thin-prism terms, ``cv2.projectPoints``' k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4.
+- :class:`KannalaBrandt`: ``cv2.fisheye``, ``m = theta_d (x, y) / r`` with
+  ``theta_d = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8)``.
+- :class:`RadialPoly`: WoodScape's ``radial_poly``, ``rho = k1 theta + k2 theta^2 + k3 theta^3 + k4 theta^4``
+  in pixels (K = [[1, 0, cx], [0, aspect, cy]]).
+- :class:`Unified`: the unified / MEI model (``cv2.omnidir``, KITTI-360's fisheyes): the ray on the unit
+  sphere, ``(x_s, y_s) / (z_s + xi)``, then RadTan's k1, k2, p1, p2.
+- :class:`DoubleSphere`: Usenko et al. 2018, (xi, alpha), closed form both ways.
+
+``project(X)`` returns ``(uv, valid)``; ``unproject(uv)`` returns unit rays and ``valid``. Where no
+closed form exists (RadTan's and Unified's distortion, the theta polynomials) the inverse is a
+safeguarded Newton iteration run to a residual below 1e-13 in model coordinates (a ray error
+of the same order; measured < 1e-12 by the round-trip tests). ``valid`` marks rays inside the model's
+field of view (:attr:`CameraModel.max_angle`, the largest angle from +z it accepts) and pixels whose
+inverse converged; elsewhere the arrays hold NaN.
+
+All functions take numpy arrays (..., 3) / (..., 2), computed in float64.
+"""
+from __future__ import annotations
+
+import math
+from functools import cached_property
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .camera import Camera, _as_matrix, _check_size
+
+_NEWTON_TOL = 1e-13
+_NEWTON_ITERS = 60
+_R_SEARCH = math.tan(math.radians(89.9))  # normalised radius searched for folds of a perspective distortion
+
+
+def _coeff(name: str, v: Any) -> float:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a real number, got {v!r}") from None
+    if not math.isfinite(f):
+        raise ValueError(f"distortion coefficient {name} must be finite, got {v!r}")
+    return f
+
+
+# -- radial-tangential distortion (shared by RadTan and Unified) ---------------------------------
+
+def radtan_distort(m: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """OpenCV distortion of normalised coordinates m (..., 2); c = (k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4)."""
+    k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = c
+    x, y = m[..., 0], m[..., 1]
+    r2 = x * x + y * y
+    a = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+    xd = x * a + 2 * p1 * x * y + p2 * (r2 + 2 * x * x) + r2 * (s1 + s2 * r2)
+    yd = y * a + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y + r2 * (s3 + s4 * r2)
+    return np.stack([xd, yd], -1)
+
+
+def _radtan_jacobian(m: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """d distort / d m (..., 2, 2)."""
+    k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = c
+    x, y = m[..., 0], m[..., 1]
+    r2 = x * x + y * y
+    num = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    den = 1 + r2 * (k4 + r2 * (k5 + r2 * k6))
+    dnum = k1 + r2 * (2 * k2 + 3 * k3 * r2)
+    dden = k4 + r2 * (2 * k5 + 3 * k6 * r2)
+    a = num / den
+    da = (dnum * den - num * dden) / (den * den)  # d a / d r2
+    J = np.empty(m.shape[:-1] + (2, 2))
+    J[..., 0, 0] = a + 2 * x * x * da + 2 * p1 * y + 6 * p2 * x + 2 * x * (s1 + 2 * s2 * r2)
+    J[..., 0, 1] = 2 * x * y * da + 2 * p1 * x + 2 * p2 * y + 2 * y * (s1 + 2 * s2 * r2)
+    J[..., 1, 0] = 2 * x * y * da + 2 * p1 * x + 2 * p2 * y + 2 * x * (s3 + 2 * s4 * r2)
+    J[..., 1, 1] = a + 2 * y * y * da + 6 * p1 * y + 2 * p2 * x + 2 * y * (s3 + 2 * s4 * r2)
+    return J
+
+
+def radtan_undistort(md: np.ndarray, c: np.ndarray, r_max: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
+    """Invert :func:`radtan_distort` by Newton: (m (..., 2), converged (...)).
+
+    Converged means the residual ``|distort(m) - md|`` is below 1e-13 (checked: < 1e-11) and
+    ``|m| < r_max``. Each iteration works only on the points not yet converged.
+    """
+    shape = md.shape
+    flat = md.reshape(-1, 2)
+    m = flat.copy()
+    act = np.arange(len(m))
+    for _ in range(_NEWTON_ITERS):
+        if len(act) == 0:
+            break
+        x, target = m[act], flat[act]
+        res = radtan_distort(x, c) - target
+        done = np.all(np.abs(res) <= _NEWTON_TOL, -1) | ~np.all(np.isfinite(res), -1)
+        act, x, res = act[~done], x[~done], res[~done]
+        if len(act) == 0:
+            break
+        J = _radtan_jacobian(x, c)
+        det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = np.stack([(J[:, 1, 1] * res[:, 0] - J[:, 0, 1] * res[:, 1]) / det,
+                             (J[:, 0, 0] * res[:, 1] - J[:, 1, 0] * res[:, 0]) / det], -1)
+        step = np.where(np.isfinite(step), step, 0.0)
+        new = x - step
+        if math.isfinite(r_max):  # damp steps that would leave the monotonic disc (stay on the first branch)
+            out = np.hypot(new[:, 0], new[:, 1]) > 0.999 * r_max
+            new[out] = x[out] - 0.5 * step[out]
+        m[act] = new
+    res = np.abs(radtan_distort(m, c) - flat).max(-1)
+    ok = (res <= 1e-11) & (np.hypot(m[:, 0], m[:, 1]) < r_max)
+    return m.reshape(shape), ok.reshape(shape[:-1])
+
+
+def radial_fold(dg: Any, hi: float, lo: float = 0.0, n: int = 20001) -> float | None:
+    """The first ``x`` in (lo, hi] where ``dg(x) <= 0`` (g, the radial map, stops increasing), or None.
+
+    Dense sampling followed by bisection (to 1e-12 relative).
+    """
+    xs = np.linspace(lo, hi, n)[1:]
+    d = dg(xs)
+    bad = np.nonzero(~(d > 0))[0]
+    if len(bad) == 0:
+        return None
+    i = bad[0]
+    a, b = (xs[i - 1] if i > 0 else lo), xs[i]
+    for _ in range(80):
+        mid = 0.5 * (a + b)
+        if dg(np.array([mid]))[0] > 0:
+            a = mid
+        else:
+            b = mid
+    return float(a)
+
+
+# -- the models -------------------------------------------------------------------------------------
+
+class CameraModel:
+    """Base class: the affine pixel part (K, width, height) and the model-coordinate map.
+
+    Subclasses define ``_to_m(X) -> (m, valid)`` and ``_from_m(m) -> (unit rays, valid)``
+    and their parameters (:attr:`params`).
+    """
+
+    K: np.ndarray
+    width: int
+    height: int
+
+    kind: ClassVar[str] = "model"
+    param_names: ClassVar[tuple[str, ...]] = ()
+
+    def _init_affine(self, K: Any, width: Any, height: Any) -> None:
+        cam = Camera(K, width, height)  # validates K and the size
+        object.__setattr__(self, "K", cam.K)
+        object.__setattr__(self, "width", cam.width)
+        object.__setattr__(self, "height", cam.height)
+        object.__setattr__(self, "_cam", cam)
+
+    # -- common API ------------------------------------------------------------
+    @property
+    def camera(self) -> Camera:
+        """The pinhole :class:`Camera` of the affine part (K, width, height)."""
+        return self._cam
+
+    @property
+    def params(self) -> dict[str, float]:
+        """The model's coefficients by name."""
+        return {n: getattr(self, n) for n in self.param_names}
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return self.width, self.height
+
+    @property
+    def is_pinhole(self) -> bool:
+        """True if the model is an undistorted pinhole (every coefficient zero for RadTan)."""
+        return False
+
+    @property
+    def key(self) -> tuple:
+        """Hashable identity: kind, K, size and coefficients (a ray-map cache key)."""
+        return (self.kind, self.K.tobytes(), self.width, self.height, tuple(self.params.values()))
+
+    def with_camera(self, K: Any, width: int, height: int) -> "CameraModel":
+        """The same model (same coefficients) with another affine part and size (e.g. a canvas).
+
+        The coefficients were checked when this model was built; a canvas may extend past
+        the field of view (those pixels are simply invalid), so no image check is repeated.
+        """
+        new = object.__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        new._init_affine(K, width, height)
+        return new
+
+    def project(self, X: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Camera-frame points or rays (..., 3) -> (uv (..., 2), valid (...)); NaN where not valid."""
+        X = np.asarray(X, dtype=np.float64)
+        if X.shape[-1:] != (3,):
+            raise ValueError(f"points must have shape (..., 3), got {X.shape}")
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            m, ok = self._to_m(X)
+        ok = ok & np.all(np.isfinite(m), -1)
+        K = self.K
+        uv = np.stack([K[0, 0] * m[..., 0] + K[0, 1] * m[..., 1] + K[0, 2], K[1, 1] * m[..., 1] + K[1, 2]], -1)
+        uv[~ok] = np.nan
+        return uv, ok
+
+    def unproject(self, uv: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels (..., 2) -> (unit rays (..., 3), valid (...)); NaN where not valid."""
+        uv = np.asarray(uv, dtype=np.float64)
+        if uv.shape[-1:] != (2,):
+            raise ValueError(f"pixels must have shape (..., 2), got {uv.shape}")
+        Ki = self._cam.K_inv
+        m = np.stack([Ki[0, 0] * uv[..., 0] + Ki[0, 1] * uv[..., 1] + Ki[0, 2], Ki[1, 1] * uv[..., 1] + Ki[1, 2]], -1)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            d, ok = self._from_m(m)
+        ok = ok & np.all(np.isfinite(d), -1)
+        d[~ok] = np.nan
+        return d, ok
+
+    def grid_rays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Unit rays (H, W, 3) and valid (H, W) of every pixel centre."""
+        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
+        return self.unproject(np.stack([u, v], -1))
+
+    @cached_property
+    def max_angle(self) -> float:
+        """Half field of view (radians): the largest angle from +z of a ray that :meth:`project` accepts."""
+        return self._max_angle()
+
+    def _check_image_monotonic(self, fold_radius: float | None, what: str, m_radius: Any) -> None:
+        """Refuse coefficients whose projection folds back inside the image.
+
+        ``fold_radius``: where the model's radial map stops increasing (None: never);
+        ``m_radius(fold_radius)`` is the model-coordinate radius it reaches there.
+        """
+        if fold_radius is None:
+            return
+        m = self._cam.K_inv @ np.c_[self._cam.corners(), np.ones(4)].T
+        corner = float(np.hypot(m[0], m[1]).max())
+        fold_m = float(m_radius(fold_radius))
+        if fold_m < corner:
+            px = fold_m * min(self.K[0, 0], self.K[1, 1])
+            raise ValueError(
+                f"{type(self).__name__} coefficients {self.params} make project non-monotonic inside the image: "
+                f"the {what} stops increasing at radius {fold_radius:.6g} (image radius {fold_m:.6g} in model "
+                f"coordinates, about {px:.1f} px from the principal point), while the image reaches {corner:.6g}")
+
+    def __repr__(self) -> str:
+        ps = ", ".join(f"{k}={v:.6g}" for k, v in self.params.items())
+        return (f"{type(self).__name__}(fx={self.K[0, 0]:.6g}, fy={self.K[1, 1]:.6g}, cx={self.K[0, 2]:.6g}, "
+                f"cy={self.K[1, 2]:.6g}, {ps}{', ' if ps else ''}width={self.width}, height={self.height})")
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, CameraModel) and self.key == other.key
+
+    def __hash__(self) -> int:
+        return hash(self.key)
+
+
+class Pinhole(CameraModel):
+    """The undistorted pinhole, ``m = (x, y) / z`` (valid for z > 0)."""
+
+    kind = "pinhole"
+
+    def __init__(self, K: Any, width: int, height: int) -> None:
+        self._init_affine(K, width, height)
+
+    @classmethod
+    def from_camera(cls, cam: Camera) -> "Pinhole":
+        return cls(cam.K, cam.width, cam.height)
+
+    @property
+    def is_pinhole(self) -> bool:
+        return True
+
+    def _to_m(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return X[..., :2] / X[..., 2:3], X[..., 2] > 0
+
+    def _from_m(self, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        d = np.concatenate([m, np.ones_like(m[..., :1])], -1)
+        return d / np.linalg.norm(d, axis=-1, keepdims=True), np.ones(m.shape[:-1], bool)
+
+    def _max_angle(self) -> float:
+        return math.pi / 2
+
+
+class RadTan(CameraModel):
+    """OpenCV radial-tangential + rational + thin prism (``cv2.projectPoints`` distCoeffs order).
+
+    ``m = distort((x, y) / z)`` with the radial factor ``(1 + k1 r^2 + k2 r^4 + k3 r^6) /
+    (1 + k4 r^2 + k5 r^4 + k6 r^6)``, tangential p1, p2 and thin prism s1..s4. Valid: z > 0
+    and the undistorted radius below the first fold of the radial map ``r a(r^2)``
+    (coefficients whose fold lies inside the image are refused at construction).
+    """
+
+    kind = "radtan"
+    param_names = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6", "s1", "s2", "s3", "s4")
+
+    def __init__(self, K: Any, width: int, height: int, k1: float = 0.0, k2: float = 0.0, p1: float = 0.0,
+                 p2: float = 0.0, k3: float = 0.0, k4: float = 0.0, k5: float = 0.0, k6: float = 0.0,
+                 s1: float = 0.0, s2: float = 0.0, s3: float = 0.0, s4: float = 0.0) -> None:
+        self._init_affine(K, width, height)
+        vals = dict(k1=k1, k2=k2, p1=p1, p2=p2, k3=k3, k4=k4, k5=k5, k6=k6, s1=s1, s2=s2, s3=s3, s4=s4)
+        for n, v in vals.items():
+            object.__setattr__(self, n, _coeff(n, v))
+        object.__setattr__(self, "_c", np.array([getattr(self, n) for n in self.param_names]))
+        self._check_image_monotonic(self.r_max if math.isfinite(self.r_max) else None, "distorted radius r a(r^2)",
+                                    lambda r: self._radial(np.array([r]))[0])
+
+    @classmethod
+    def from_opencv(cls, K: Any, dist: Any, width: int, height: int) -> "RadTan":
+        """From ``cv2``'s camera matrix and distCoeffs (4, 5, 8, 12 or 14 numbers; tilt terms must be 0)."""
+        d = np.asarray(dist, dtype=np.float64).ravel()
+        if d.size not in (4, 5, 8, 12, 14):
+            raise ValueError(f"distCoeffs must have 4, 5, 8, 12 or 14 entries, got {d.size}")
+        if d.size == 14 and np.any(d[12:] != 0):
+            raise ValueError(f"tilted-sensor terms tau_x, tau_y are not supported, got {d[12:].tolist()}")
+        return cls(K, width, height, **dict(zip(cls.param_names, d[:12].tolist())))
+
+    @property
+    def dist_coeffs(self) -> np.ndarray:
+        """The 12 coefficients in OpenCV order (k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4)."""
+        return self._c.copy()
+
+    @property
+    def is_pinhole(self) -> bool:
+        return not np.any(self._c)
+
+    def _radial(self, r: np.ndarray) -> np.ndarray:
+        k1, k2, _, _, k3, k4, k5, k6 = self._c[:8]
+        r2 = r * r
+        return r * (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+
+    @cached_property
+    def r_max(self) -> float:
+        """Normalised undistorted radius where the radial map first stops increasing (inf if never, up to 89.9 deg)."""
+        k1, k2, _, _, k3, k4, k5, k6 = self._c[:8]
+
+        def dg(r: np.ndarray) -> np.ndarray:
+            r2 = r * r
+            num = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            den = 1 + r2 * (k4 + r2 * (k5 + r2 * k6))
+            dnum = 2 * r * (k1 + r2 * (2 * k2 + 3 * k3 * r2))
+            dden = 2 * r * (k4 + r2 * (2 * k5 + 3 * k6 * r2))
+            with np.errstate(all="ignore"):
+                return (num / den) + r * (dnum * den - num * dden) / (den * den)
+
+        if not np.any(self._c[[0, 1, 4, 5, 6, 7]]):
+            return math.inf
+        f = radial_fold(dg, _R_SEARCH)
+        return math.inf if f is None else f
+
+    def _to_m(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        z = X[..., 2]
+        m = X[..., :2] / z[..., None]
+        ok = (z > 0) & (np.hypot(m[..., 0], m[..., 1]) < self.r_max)
+        return radtan_distort(m, self._c), ok
+
+    def _from_m(self, md: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if not np.any(self._c):
+            m, ok = md, np.ones(md.shape[:-1], bool)
+        else:
+            m, ok = radtan_undistort(md, self._c, self.r_max)
+        d = np.concatenate([m, np.ones_like(m[..., :1])], -1)
+        return d / np.linalg.norm(d, axis=-1, keepdims=True), ok
+
+    def _max_angle(self) -> float:
+        return math.atan(self.r_max) if math.isfinite(self.r_max) else math.pi / 2
+
+
+class _ThetaModel(CameraModel):
+    """Radially symmetric models ``m = f(theta) (x, y) / |(x, y)|``, theta the angle from +z.
+
+    Valid for theta in [0, theta_max], theta_max the first fold of f (or pi). The inverse of f is a
+    bracketed Newton iteration on [0, theta_max].
+    """
+
+    def _f(self, t: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _df(self, t: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _post_init(self) -> None:
+        fold = radial_fold(self._df, math.pi)
+        if fold is not None and fold <= 1e-9:
+            raise ValueError(f"{type(self).__name__} coefficients {self.params} give a radius that does not "
+                             "increase with the angle at the optical axis")
+        object.__setattr__(self, "_theta_max", math.pi if fold is None else fold)
+        self._check_image_monotonic(fold, "radius f(theta) (theta in radians)", lambda t: self._f(np.array([t]))[0])
+
+    def _max_angle(self) -> float:
+        return self._theta_max
+
+    def _to_m(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r = np.hypot(X[..., 0], X[..., 1])
+        t = np.arctan2(r, X[..., 2])
+        rho = self._f(t)
+        scale = np.where(r > 0, rho / np.where(r > 0, r, 1.0), 0.0)
+        ok = (t <= self._theta_max) & ((r > 0) | (X[..., 2] > 0))
+        return X[..., :2] * scale[..., None], ok
+
+    def _from_m(self, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rho = np.hypot(m[..., 0], m[..., 1])
+        tmax = self._theta_max
+        ok = rho <= self._f(np.array([tmax]))[0]
+        r = rho[ok]
+        lo, hi = np.zeros_like(r), np.full_like(r, tmax)
+        t = np.clip(r / max(float(self._df(np.array([0.0]))[0]), 1e-12), 0, tmax)
+        act = np.arange(len(r))
+        for _ in range(_NEWTON_ITERS):  # bracketed Newton on the points not yet converged
+            res = self._f(t[act]) - r[act]
+            done = np.abs(res) <= _NEWTON_TOL * np.maximum(1.0, r[act])
+            act, res = act[~done], res[~done]
+            if len(act) == 0:
+                break
+            hi[act] = np.where(res > 0, t[act], hi[act])
+            lo[act] = np.where(res <= 0, t[act], lo[act])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                tn = t[act] - res / self._df(t[act])
+            bad = ~np.isfinite(tn) | (tn <= lo[act]) | (tn >= hi[act])
+            t[act] = np.where(bad, 0.5 * (lo[act] + hi[act]), tn)
+        theta = np.full_like(rho, np.nan)
+        theta[ok] = t
+        ok[ok] = np.abs(self._f(t) - r) <= 1e-11 * np.maximum(1.0, r)
+        s = np.sin(theta)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xy = np.where((rho > 0)[..., None], m * (s / np.where(rho > 0, rho, 1.0))[..., None], 0.0)
+        return np.concatenate([xy, np.cos(theta)[..., None]], -1), ok
+
+
+class KannalaBrandt(_ThetaModel):
+    """``cv2.fisheye`` (Kannala-Brandt): ``theta_d = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8)``.
+
+    cv2.fisheye's skew ``alpha`` is ``K[0, 1] / K[0, 0]``.
+    """
+
+    kind = "kannala_brandt"
+    param_names = ("k1", "k2", "k3", "k4")
+
+    def __init__(self, K: Any, width: int, height: int, k1: float = 0.0, k2: float = 0.0, k3: float = 0.0,
+                 k4: float = 0.0) -> None:
+        self._init_affine(K, width, height)
+        for n, v in dict(k1=k1, k2=k2, k3=k3, k4=k4).items():
+            object.__setattr__(self, n, _coeff(n, v))
+        self._post_init()
+
+    def _f(self, t: np.ndarray) -> np.ndarray:
+        t2 = t * t
+        return t * (1 + t2 * (self.k1 + t2 * (self.k2 + t2 * (self.k3 + t2 * self.k4))))
+
+    def _df(self, t: np.ndarray) -> np.ndarray:
+        t2 = t * t
+        return 1 + t2 * (3 * self.k1 + t2 * (5 * self.k2 + t2 * (7 * self.k3 + t2 * 9 * self.k4)))
+
+
+class RadialPoly(_ThetaModel):
+    """WoodScape's ``radial_poly``: ``rho = k1 theta + k2 theta^2 + k3 theta^3 + k4 theta^4`` (pixels).
+
+    K = [[1, 0, cx], [0, aspect_ratio, cy]] with (cx, cy) the principal point in pixels; use
+    :func:`camrot.io.woodscape.read_calibration` to build one from a calibration json.
+    """
+
+    kind = "radial_poly"
+    param_names = ("k1", "k2", "k3", "k4")
+
+    def __init__(self, K: Any, width: int, height: int, k1: float = 1.0, k2: float = 0.0, k3: float = 0.0,
+                 k4: float = 0.0) -> None:
+        self._init_affine(K, width, height)
+        for n, v in dict(k1=k1, k2=k2, k3=k3, k4=k4).items():
+            object.__setattr__(self, n, _coeff(n, v))
+        if self.k1 <= 0:
+            raise ValueError(f"RadialPoly needs k1 > 0 (pixels per radian at the axis), got k1={self.k1}")
+        self._post_init()
+
+    def _f(self, t: np.ndarray) -> np.ndarray:
+        return t * (self.k1 + t * (self.k2 + t * (self.k3 + t * self.k4)))
+
+    def _df(self, t: np.ndarray) -> np.ndarray:
+        return self.k1 + t * (2 * self.k2 + t * (3 * self.k3 + t * 4 * self.k4))
+
+
+class Unified(CameraModel):
+    """The unified / MEI omnidirectional model (``cv2.omnidir``, camodocal's MEI, KITTI-360 fisheyes).
+
+    ``X_s = X / |X|``, ``m_u = (x_s, y_s) / (z_s + xi)``, ``m = distort(m_u)`` with RadTan's
+    (k1, k2, p1, p2). Valid: ``z_s > -min(xi, 1/xi)`` (where the sphere-to-plane map is injective)
+    and ``|m_u|`` below the distortion's fold. Unprojection lifts ``m_u`` in closed form.
+    """
+
+    kind = "unified"
+    param_names = ("xi", "k1", "k2", "p1", "p2")
+
+    def __init__(self, K: Any, width: int, height: int, xi: float = 1.0, k1: float = 0.0, k2: float = 0.0,
+                 p1: float = 0.0, p2: float = 0.0) -> None:
+        self._init_affine(K, width, height)
+        for n, v in dict(xi=xi, k1=k1, k2=k2, p1=p1, p2=p2).items():
+            object.__setattr__(self, n, _coeff(n, v))
+        if self.xi < 0:
+            raise ValueError(f"Unified needs xi >= 0, got xi={self.xi}")
+        object.__setattr__(self, "_c", np.array([self.k1, self.k2, self.p1, self.p2] + [0.0] * 8))
+        # the largest |m_u| the sphere reaches in the valid region (inf for xi <= 1)
+        cap = 1.0 / math.sqrt(self.xi ** 2 - 1) if self.xi > 1 else math.inf
+        k1_, k2_ = self.k1, self.k2
+        fold = None
+        if k1_ or k2_:
+            fold = radial_fold(lambda r: 1 + 3 * k1_ * r * r + 5 * k2_ * r ** 4,
+                               min(cap, _R_SEARCH) * (1 - 1e-12))
+        object.__setattr__(self, "_r_max", math.inf if fold is None else fold)
+        object.__setattr__(self, "_cap", cap)
+        self._check_image_monotonic(fold, "distorted radius r (1 + k1 r^2 + k2 r^4) of the mirror plane",
+                                    lambda r: r * (1 + k1_ * r * r + k2_ * r ** 4))
+
+    @property
+    def _zmin(self) -> float:
+        return -min(self.xi, 1.0 / self.xi) if self.xi > 0 else 0.0
+
+    def _to_m(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        Xs = X / np.linalg.norm(X, axis=-1, keepdims=True)
+        den = Xs[..., 2] + self.xi
+        mu = Xs[..., :2] / den[..., None]
+        ok = (Xs[..., 2] > self._zmin) & (den > 0) & (np.hypot(mu[..., 0], mu[..., 1]) < self._r_max)
+        return radtan_distort(mu, self._c), ok
+
+    def _from_m(self, md: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if np.any(self._c):
+            mu, ok = radtan_undistort(md, self._c, min(self._r_max, self._cap))
+        else:
+            mu, ok = md, np.ones(md.shape[:-1], bool)
+        d, good = self._lift(mu)
+        return d, ok & good
+
+    def _lift(self, mu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Undistorted mirror-plane coordinates (..., 2) -> unit rays on the sphere, valid."""
+        r2 = (mu * mu).sum(-1)
+        disc = 1 + (1 - self.xi ** 2) * r2
+        f = (self.xi + np.sqrt(np.maximum(disc, 0))) / (r2 + 1)
+        d = np.concatenate([mu * f[..., None], (f - self.xi)[..., None]], -1)
+        d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+        return d, (disc >= 0) & (d[..., 2] > self._zmin)
+
+    def _max_angle(self) -> float:
+        if not math.isfinite(self._r_max):
+            return math.acos(max(-1.0, self._zmin))
+        d, _ = self._lift(np.array([[self._r_max, 0.0]]))
+        return float(np.arctan2(d[0, 0], d[0, 2]))
+
+
+class DoubleSphere(CameraModel):
+    """Double sphere (Usenko, Demmel, Cremers 2018): (xi, alpha), closed form both ways.
+
+    ``d1 = |X|``, ``d2 = |(x, y, xi d1 + z)|``, ``m = (x, y) / (alpha d2 + (1 - alpha)(xi d1 + z))``.
+    Valid: ``z > -w2 d1`` (projection) and ``r^2 <= 1 / (2 alpha - 1)`` for alpha > 0.5 (unprojection).
+    """
+
+    kind = "double_sphere"
+    param_names = ("xi", "alpha")
+
+    def __init__(self, K: Any, width: int, height: int, xi: float = 0.0, alpha: float = 0.5) -> None:
+        self._init_affine(K, width, height)
+        object.__setattr__(self, "xi", _coeff("xi", xi))
+        object.__setattr__(self, "alpha", _coeff("alpha", alpha))
+        if not (-1 < self.xi <= 1):
+            raise ValueError(f"DoubleSphere needs -1 < xi <= 1, got xi={self.xi}")
+        if not (0 <= self.alpha < 1):
+            raise ValueError(f"DoubleSphere needs 0 <= alpha < 1, got alpha={self.alpha}")
+
+    @property
+    def _w2(self) -> float:
+        a, xi = self.alpha, self.xi
+        w1 = a / (1 - a) if a <= 0.5 else (1 - a) / a
+        return (w1 + xi) / math.sqrt(2 * w1 * xi + xi * xi + 1)
+
+    def _to_m(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x, y, z = X[..., 0], X[..., 1], X[..., 2]
+        d1 = np.sqrt(x * x + y * y + z * z)
+        zz = self.xi * d1 + z
+        d2 = np.sqrt(x * x + y * y + zz * zz)
+        den = self.alpha * d2 + (1 - self.alpha) * zz
+        return X[..., :2] / den[..., None], (z > -self._w2 * d1) & (den > 0)
+
+    def _from_m(self, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        a, xi = self.alpha, self.xi
+        r2 = (m * m).sum(-1)
+        ok = np.ones(r2.shape, bool) if a <= 0.5 else r2 <= 1 / (2 * a - 1)
+        mz = (1 - a * a * r2) / (a * np.sqrt(np.maximum(1 - (2 * a - 1) * r2, 0)) + 1 - a)
+        f = (mz * xi + np.sqrt(np.maximum(mz * mz + (1 - xi * xi) * r2, 0))) / (mz * mz + r2)
+        d = np.concatenate([m * f[..., None], (f * mz - xi)[..., None]], -1)
+        d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+        ok &= d[..., 2] > -self._w2 + 1e-12
+        return d, ok
+
+    def _max_angle(self) -> float:
+        return math.acos(max(-1.0, min(1.0, -self._w2)))
+
+
+MODELS: dict[str, type[CameraModel]] = {c.kind: c for c in (Pinhole, RadTan, KannalaBrandt, RadialPoly, Unified,
+                                                             DoubleSphere)}
+
+
+def as_model(cam: Any) -> CameraModel:
+    """A :class:`CameraModel` for a model (returned as is) or a pinhole :class:`Camera`."""
+    if isinstance(cam, CameraModel):
+        return cam
+    if isinstance(cam, Camera):
+        return Pinhole.from_camera(cam)
+    raise TypeError(f"expected a camrot CameraModel or Camera, got {type(cam).__name__}")
+
+
+def rotated_extent(src: CameraModel, dst: CameraModel, R: np.ndarray, step: int | None = None) -> np.ndarray:
+    """Rotated source field of view in the destination model, as (N, 2) pixel offsets from dst's principal point.
+
+    Samples every border pixel of the source image and an interior grid (``step`` px, default
+    about 1/256 of the shorter side), keeps the rays inside the source's field of view, rotates
+    them by the point transform R and projects them with ``dst`` (its principal point moved to 0).
+    Raises ValueError naming the largest angle if some rotated ray falls outside dst's field of view.
+    """
+    W, H = src.width, src.height
+    step = step or max(1, min(W, H) // 256)
+    bu = np.arange(W, dtype=np.float64)
+    bv = np.arange(H, dtype=np.float64)
+    border = np.concatenate([np.c_[bu, np.zeros(W)], np.c_[bu, np.full(W, H - 1.0)],
+                             np.c_[np.zeros(H), bv], np.c_[np.full(H, W - 1.0), bv],
+                             [[-0.5, -0.5], [W - 0.5, -0.5], [-0.5, H - 0.5], [W - 0.5, H - 0.5]]])
+    gu, gv = np.meshgrid(np.arange(0, W, step, dtype=np.float64), np.arange(0, H, step, dtype=np.float64))
+    uv = np.concatenate([border, np.c_[gu.ravel(), gv.ravel()]])
+    rays, ok = src.unproject(uv)
+    rays = rays[ok] @ np.asarray(R, np.float64).T
+    if len(rays) == 0:
+        raise ValueError("no pixel of the source image lies inside its camera model's field of view")
+    p, good = dst.project(rays)
+    p = p - dst.K[:2, 2]
+    if not good.all():
+        ang = float(np.degrees(np.arccos(np.clip(rays[~good, 2], -1, 1))).max())
+        raise ValueError(
+            f"the output {type(dst).__name__} model cannot hold the rotated field of view: "
+            f"{int((~good).sum())} of {len(rays)} sampled rays fall outside its field of view (up to {ang:.1f} deg "
+            f"from its axis, its limit is {math.degrees(dst.max_angle):.1f} deg); use canvas='same' or a wider "
+            "output model")
+    return p
+
+
+def largest_centred_rect(valid: np.ndarray, cx: float, cy: float) -> tuple[float, float]:
+    """Half sizes (a, b) of the largest-area rectangle centred at (cx, cy) with no invalid pixel centre strictly inside.
+
+    ``valid`` (H, W) bool; pixels outside the array count as invalid.
+    """
+    Hh, W = valid.shape
+    pad = np.zeros((Hh + 2, W + 2), bool)
+    pad[1:-1, 1:-1] = valid
+    vv, uu = np.nonzero(~pad)
+    du, dv = np.abs(uu - 1 - cx), np.abs(vv - 1 - cy)
+    order = np.argsort(du, kind="stable")
+    du, dv = du[order], dv[order]
+    # for a just below du[k]: b is bounded by every invalid pixel with |du| < du[k]
+    first = np.r_[True, du[1:] != du[:-1]]
+    prefix = np.minimum.accumulate(dv)
+    starts = np.nonzero(first)[0]
+    b = np.where(starts > 0, prefix[np.maximum(starts - 1, 0)], np.inf)
+    a = du[starts]
+    area = np.where(np.isfinite(b), a * b, -1.0)
+    k = int(np.argmax(area))
+    return float(a[k]), float(b[k])

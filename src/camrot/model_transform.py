@@ -1,0 +1,442 @@
+"""3DRot for non-pinhole cameras (docs/camera_models.md): rotate the rays, re-project with a camera model.
+
+A rotation about the optical centre is exact for any central camera, but only a pinhole
+moves pixels by a homography. :class:`ModelTransform` maps each destination pixel to a
+ray (``dst.unproject``), rotates it back (``R^T``) and projects it with the source model:
+a per-pixel :class:`~camrot.backends.remap.RayMap` for ``cv2.remap`` (and ``grid_sample``,
+:mod:`camrot.torch.remap`). The map depends only on (source model, destination model, R),
+so it is cached. Method names follow :class:`~camrot.transform.CameraTransform`, so the
+targets table (:func:`camrot.apply_to_sample`) works unchanged.
+
+When both cameras are undistorted pinholes every method is the :class:`CameraTransform`
+homography path itself, bit for bit.
+"""
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from functools import cached_property
+from typing import Any, Literal
+
+import numpy as np
+
+from .backends import remap as rmb
+from .geometry.camera import Camera, _as_matrix
+from .geometry.canvas import _bound, centred_intrinsics
+from .geometry.cuboids import EDGES, clip_boxes, clip_segments_near, cuboid_corners
+from .geometry.dense import update_depth, update_disparity, update_normals, update_points
+from .geometry.models import CameraModel, Pinhole, as_model, largest_centred_rect, rotated_extent
+from .geometry.rotations import camera_rotation
+from .transform import CameraTransform, _points, _stack, rotation
+
+ModelCanvas = Literal["expand", "same", "valid"]
+Output = Literal["same", "pinhole"]
+
+#: Samples per cuboid edge for :meth:`ModelTransform.boxes2d_from_cuboids` (see its error bound).
+EDGE_SAMPLES = 64
+
+_CACHE: "OrderedDict[tuple, rmb.RayMap]" = OrderedDict()
+_CACHE_SIZE = [8]
+
+
+def set_map_cache_size(n: int) -> None:
+    """Keep at most ``n`` ray maps (least recently used are dropped; 0 disables the cache)."""
+    if not isinstance(n, int) or n < 0:
+        raise ValueError(f"cache size must be an int >= 0, got {n!r}")
+    _CACHE_SIZE[0] = n
+    while len(_CACHE) > n:
+        _CACHE.popitem(last=False)
+
+
+def clear_map_cache() -> None:
+    _CACHE.clear()
+
+
+def build_ray_map(src: CameraModel, dst: CameraModel, R: np.ndarray) -> rmb.RayMap:
+    """The per-pixel map of an orthogonal point transform R (X_dst = R X_src) from ``src`` to ``dst``.
+
+    Each destination pixel centre is unprojected by ``dst``, rotated by ``R^T`` and projected by
+    ``src``. The map also carries ``w = z_src / z_dst`` of the two unit rays (the depth value rule).
+    """
+    d, ok_d = dst.grid_rays()
+    s = d @ np.asarray(R, np.float64)  # R^T d for row vectors
+    xy, ok_s = src.project(s)
+    rm = rmb.RayMap(xy, ok_d & ok_s, src.size)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = s[..., 2] / d[..., 2]
+    w = np.where(rm.valid & np.isfinite(w) & (np.abs(d[..., 2]) > 1e-12) & (np.abs(s[..., 2]) > 1e-12), w, np.nan)
+    rm.w = w.astype(np.float32)
+    rm.w.setflags(write=False)
+    return rm
+
+
+def ray_map(src: CameraModel, dst: CameraModel, R: np.ndarray) -> rmb.RayMap:
+    """:func:`build_ray_map`, cached on (src.key, dst.key, R)."""
+    key = (src.key, dst.key, np.asarray(R, np.float64).tobytes())
+    rm = _CACHE.get(key)
+    if rm is not None:
+        _CACHE.move_to_end(key)
+        return rm
+    rm = build_ray_map(src, dst, R)
+    if _CACHE_SIZE[0]:
+        _CACHE[key] = rm
+        while len(_CACHE) > _CACHE_SIZE[0]:
+            _CACHE.popitem(last=False)
+    return rm
+
+
+class ModelTransform:
+    """A rotation (or mirror) about the optical centre between two camera models.
+
+    Attributes:
+        R: (3, 3) orthogonal point transform, X_dst = R @ X_src.
+        src, dst: source and destination :class:`~camrot.geometry.models.CameraModel`.
+        H: the pixel homography when both are undistorted pinholes, else None.
+    """
+
+    def __init__(self, R: Any, src: CameraModel | Camera, dst: CameraModel | Camera) -> None:
+        A = _as_matrix("R", R, (3, 3))
+        if np.abs(A @ A.T - np.eye(3)).max() > 1e-9:
+            raise ValueError("a camera-model transform takes a rotation or mirror (orthogonal R); general linear "
+                             "maps exist for pinhole cameras only (camrot.linear)")
+        self.src, self.dst = as_model(src), as_model(dst)
+        self._linear = CameraTransform(A, self.src.camera, self.dst.camera)
+        self.R = self._linear.R
+        self._pinhole = self._linear if (self.src.is_pinhole and self.dst.is_pinhole) else None
+        self.H = self._linear.H if self._pinhole is not None else None
+
+    @property
+    def dst_size(self) -> tuple[int, int]:
+        return self.dst.width, self.dst.height
+
+    @property
+    def is_mirror(self) -> bool:
+        return self._linear.is_mirror
+
+    def inverse(self) -> "ModelTransform":
+        """The transform from ``dst`` back to ``src``."""
+        return ModelTransform(self.R.T, self.dst, self.src)
+
+    def __repr__(self) -> str:
+        return f"ModelTransform(R={np.round(self.R, 6).tolist()}, src={self.src!r}, dst={self.dst!r})"
+
+    @cached_property
+    def map(self) -> rmb.RayMap:
+        """The (cached) destination -> source ray map."""
+        return ray_map(self.src, self.dst, self.R)
+
+    # -- dense targets ----------------------------------------------------------
+    def _check(self, name: str, a: Any, channels: int | None = None) -> np.ndarray:
+        return self._linear._check_dense(name, a, channels)
+
+    def valid_mask(self) -> np.ndarray:
+        """Bool (H', W'): the destination ray is inside both fields of view and its nearest source pixel exists."""
+        if self._pinhole is not None:
+            return self._pinhole.valid_mask()
+        return self.map.valid.copy()
+
+    def warp_image(self, img: np.ndarray, interpolation: rmb.Interpolation = "bilinear", fill: Any = 0,
+                   exact_border: bool = False) -> np.ndarray:
+        """Image or feature map (H, W[, C]) -> (H', W'[, C]), same dtype, any channel count.
+
+        Invalid destination pixels (outside either field of view or the source image) are
+        exactly ``fill`` (``exact_border`` is implied for models; kept for the pinhole path).
+        """
+        if self._pinhole is not None:
+            return self._pinhole.warp_image(img, interpolation, fill, exact_border)
+        return rmb.remap(self._check("image", img), self.map, interpolation, fill)
+
+    def _nearest(self, name: str, a: Any, fill: Any, channels: int | None = None) -> np.ndarray:
+        return rmb.remap(self._check(name, a, channels), self.map, "nearest", fill)
+
+    def warp_mask(self, mask: np.ndarray, fill: Any = 0) -> np.ndarray:
+        """Binary or label mask (H, W[, C]), nearest, same dtype (bool supported)."""
+        if self._pinhole is not None:
+            return self._pinhole.warp_mask(mask, fill)
+        return self._nearest("mask", mask, fill)
+
+    def warp_segmentation(self, seg: np.ndarray, fill: Any = 0) -> np.ndarray:
+        """Semantic / instance ids (H, W), nearest; pass an ignore id as ``fill``."""
+        if self._pinhole is not None:
+            return self._pinhole.warp_segmentation(seg, fill)
+        return self._nearest("segmentation", seg, fill)
+
+    def warp_nocs(self, nocs: np.ndarray, fill: Any = 0) -> np.ndarray:
+        """NOCS map (H, W, 3): nearest; unchanged values."""
+        if self._pinhole is not None:
+            return self._pinhole.warp_nocs(nocs, fill)
+        return self._nearest("nocs", nocs, fill)
+
+    def _valued(self, name: str, a: np.ndarray, update: Any, fill: Any) -> np.ndarray:
+        a = self._check(name, a)
+        integer = np.issubdtype(a.dtype, np.integer)
+        out = rmb.remap(a.astype(np.float32) if integer else a, self.map, "nearest", 0)
+        w = self.map.w
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = update(out, w.astype(out.dtype, copy=False))
+        out[~np.isfinite(w)] = fill
+        if integer:
+            info = np.iinfo(a.dtype)
+            out = np.clip(np.rint(np.nan_to_num(out, nan=0.0)), info.min, info.max).astype(a.dtype)
+        return out
+
+    def warp_depth(self, depth: np.ndarray, fill: float = 0) -> np.ndarray:
+        """z-depth (H, W): nearest sample, then ``z' = z / w`` with ``w = z_src / z_dst`` of the exact ray.
+
+        The rule of :func:`camrot.geometry.dense.update_depth`. Rays at (or within 1e-12 of) 90 deg in
+        either camera have no z-depth and get ``fill``; prefer :meth:`warp_range` for fisheye depth
+        stored as distance along the ray. 0 / NaN stay invalid; integer depth is rounded back.
+        """
+        if self._pinhole is not None:
+            return self._pinhole.warp_depth(depth, fill)
+        return self._valued("depth", depth, update_depth, fill)
+
+    def warp_disparity(self, disparity: np.ndarray, fill: float = 0) -> np.ndarray:
+        """Disparity / inverse z-depth (H, W): nearest, then ``d' = d w``."""
+        if self._pinhole is not None:
+            return self._pinhole.warp_disparity(disparity, fill)
+        return self._valued("disparity", disparity, update_disparity, fill)
+
+    def warp_range(self, rng: np.ndarray, fill: float = 0) -> np.ndarray:
+        """Range map (distance along the ray to the optical centre), nearest; unchanged by rotations and mirrors."""
+        if self._pinhole is not None:
+            return self._pinhole.warp_range(rng, fill)
+        return self._nearest("range", rng, fill)
+
+    def warp_normals(self, normals: np.ndarray, interpolation: rmb.Interpolation = "nearest") -> np.ndarray:
+        """Camera-frame normals (H, W, 3): sample, then ``n' = R n`` re-normalised (zero stays zero)."""
+        if self._pinhole is not None:
+            return self._pinhole.warp_normals(normals, interpolation)
+        n = self._check("normals", normals, 3)
+        return update_normals(rmb.remap(n, self.map, interpolation, 0), self.R).astype(n.dtype, copy=False)
+
+    def warp_pointmap(self, points: np.ndarray, fill: float = 0) -> np.ndarray:
+        """Camera-frame XYZ per pixel (H, W, 3): nearest, then ``X' = R X``; invalid pixels are ``fill``."""
+        if self._pinhole is not None:
+            return self._pinhole.warp_pointmap(points, fill)
+        X = self._check("pointmap", points, 3)
+        res = update_points(rmb.remap(X, self.map, "nearest", fill), self.R).astype(X.dtype, copy=False)
+        res[~self.map.valid] = fill
+        return res
+
+    # -- sparse targets: exact, from R alone -------------------------------------
+    def apply_points(self, X: Any) -> np.ndarray:
+        """Camera-frame points (N, 3): ``X' = R X``."""
+        return self._linear.apply_points(X)
+
+    def apply_cuboids(self, R_obj: Any, center: Any, size: Any, free_axis: int = 2,
+                      chirality: str = "safe") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Cuboids: ``R_obj' = R R_obj`` (chirality-safe under mirrors), ``center' = R center``, same size."""
+        return self._linear.apply_cuboids(R_obj, center, size, free_axis, chirality)  # type: ignore[arg-type]
+
+    def apply_corners(self, corners: Any, free_axis: int = 2, chirality: str = "safe") -> np.ndarray:
+        """Cuboid corners (N, 8, 3), Omni3D order (re-ordered under a chirality-safe mirror)."""
+        return self._linear.apply_corners(corners, free_axis, chirality)  # type: ignore[arg-type]
+
+    def apply_extrinsics(self, R_wc: Any, t_wc: Any) -> tuple[np.ndarray, np.ndarray]:
+        """World->camera extrinsics -> (R R_wc, R t_wc)."""
+        return self._linear.apply_extrinsics(R_wc, t_wc)
+
+    def apply_gravity(self, g: Any) -> np.ndarray:
+        """Gravity / up vector(s) -> R g."""
+        return self._linear.apply_gravity(g)
+
+    # -- pixels and 2D boxes ---------------------------------------------------------
+    def _map_pixels(self, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rays, ok = self.src.unproject(uv)
+        out, ok2 = self.dst.project(rays @ self.R.T)
+        ok &= ok2
+        out[~ok] = np.nan
+        return out, ok
+
+    def _inside(self, uv: np.ndarray) -> np.ndarray:
+        W, H = self.dst_size
+        with np.errstate(invalid="ignore"):
+            return (uv[..., 0] >= -0.5) & (uv[..., 0] <= W - 0.5) & (uv[..., 1] >= -0.5) & (uv[..., 1] <= H - 0.5)
+
+    def apply_pixels(self, uv: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels / keypoints (N, 2) -> (uv' (N, 2), visible (N,)): unproject, rotate, project.
+
+        visible: the ray is inside both fields of view and uv' inside the canvas; uv' is NaN
+        where the ray leaves either field of view.
+        """
+        if self._pinhole is not None:
+            return self._pinhole.apply_pixels(uv)
+        out, ok = self._map_pixels(_points("uv", uv, 2))
+        return out, ok & self._inside(out)
+
+    def apply_boxes2d(self, boxes: Any, clip: bool = True, samples: int = 32) -> tuple[np.ndarray, np.ndarray]:
+        """2D boxes [u0, v0, u1, v1] (N, 4) -> (boxes', visible): box of the mapped outline.
+
+        Each side is sampled at ``samples`` points (straight sides become curves); as for the
+        pinhole, the box of the outline is a loose stand-in for the object's tight box.
+        """
+        if self._pinhole is not None:
+            return self._pinhole.apply_boxes2d(boxes, clip)
+        b = _points("boxes", boxes, 4)
+        t = np.linspace(0.0, 1.0, samples)
+        u0, v0, u1, v1 = (b[:, i:i + 1] for i in range(4))
+        us = np.concatenate([u0 + (u1 - u0) * t, np.broadcast_to(u1, (len(b), samples)),
+                             u1 + (u0 - u1) * t, np.broadcast_to(u0, (len(b), samples))], 1)
+        vs = np.concatenate([np.broadcast_to(v0, (len(b), samples)), v0 + (v1 - v0) * t,
+                             np.broadcast_to(v1, (len(b), samples)), v1 + (v0 - v1) * t], 1)
+        uv, ok = self._map_pixels(np.stack([us, vs], -1))
+        return self._boxes(uv, ok, clip)
+
+    def _boxes(self, uv: np.ndarray, ok: np.ndarray, clip: bool) -> tuple[np.ndarray, np.ndarray]:
+        any_ok = ok.any(1)
+        out = np.full((len(uv), 4), np.nan)
+        if any_ok.any():
+            with np.errstate(invalid="ignore"):
+                out[any_ok, :2] = np.nanmin(uv[any_ok], 1)
+                out[any_ok, 2:] = np.nanmax(uv[any_ok], 1)
+        if clip:
+            out = clip_boxes(out, *self.dst_size)
+        with np.errstate(invalid="ignore"):
+            visible = any_ok & (out[:, 2] > out[:, 0]) & (out[:, 3] > out[:, 1])
+        return out, visible
+
+    def boxes2d_from_cuboids(self, R_obj: Any, center: Any, size: Any, near: float = 0.05, clip: bool = True,
+                             samples: int = EDGE_SAMPLES) -> tuple[np.ndarray, np.ndarray]:
+        """2D boxes of cuboids *already in the destination frame*, from densely sampled edges.
+
+        Straight edges project to curves, so each of the 12 edges is sampled at ``samples`` points
+        (default 64) and the box of the projected samples inside dst's field of view is returned.
+        For a destination whose field of view is at most 180 deg, edges are first clipped at z = ``near``.
+        Error bound: between two samples the curve's extreme exceeds the sampled one by at most
+        ``max|second difference of the samples| / 8`` (per coordinate, to second order); the tests
+        measure < 0.02 px at 64 samples against a 20 000-sample oracle. ``in_front``: some sample is
+        inside the field of view.
+        """
+        if self._pinhole is not None:
+            return self._pinhole.boxes2d_from_cuboids(R_obj, center, size, near, clip)
+        if not (isinstance(samples, int) and samples >= 2):
+            raise ValueError(f"samples must be an int >= 2, got {samples!r}")
+        corners = cuboid_corners(_stack("R_obj", R_obj, (3, 3)), _stack("center", center, (3,)),
+                                 _stack("size", size, (3,)))
+        n = len(corners)
+        a = corners[:, EDGES[:, 0]].reshape(-1, 3)
+        b = corners[:, EDGES[:, 1]].reshape(-1, 3)
+        keep = np.ones(len(a), bool)
+        if self.dst.max_angle <= math.pi / 2 + 1e-12:
+            a, b, keep = clip_segments_near(a, b, near)
+        t = np.linspace(0.0, 1.0, samples)[None, :, None]
+        pts = a[:, None] + (b - a)[:, None] * t
+        uv, ok = self.dst.project(pts)
+        ok &= keep[:, None]
+        return self._boxes(uv.reshape(n, -1, 2), ok.reshape(n, -1), clip)
+
+
+# -- factories ---------------------------------------------------------------------
+
+def axial_focal(model: CameraModel) -> tuple[float, float]:
+    """(f_x, f_y) in pixels per unit tangent at the optical axis (the pinhole that matches the centre)."""
+    eps = 1e-6
+    uv, _ = model.project(np.array([[math.sin(eps), 0, math.cos(eps)], [0, math.sin(eps), math.cos(eps)],
+                                    [0.0, 0.0, 1.0]]))
+    return float((uv[0, 0] - uv[2, 0]) / math.tan(eps)), float((uv[1, 1] - uv[2, 1]) / math.tan(eps))
+
+
+def _output_model(src: CameraModel, output: Output | CameraModel | None, focal: float | None) -> CameraModel:
+    if output is None or output == "same":
+        return src
+    if isinstance(output, CameraModel):
+        return output
+    if isinstance(output, Camera):
+        return Pinhole.from_camera(output)
+    if output == "pinhole":
+        if focal is None:
+            fx, fy = axial_focal(src)
+        else:
+            if not (isinstance(focal, (int, float, np.integer, np.floating)) and math.isfinite(focal) and focal > 0):
+                raise ValueError(f"focal must be a positive number of pixels, got {focal!r}")
+            fx = fy = float(focal)
+        return Pinhole([[fx, 0.0, src.K[0, 2]], [0.0, fy, src.K[1, 2]], [0.0, 0.0, 1.0]], src.width, src.height)
+    raise ValueError(f"output must be None, 'same', 'pinhole' or a CameraModel, got {output!r}")
+
+
+def _centred(model: CameraModel, width: int, height: int) -> CameraModel:
+    return model.with_camera(centred_intrinsics(model.K, width, height), width, height)
+
+
+def expand_model_canvas(src: CameraModel, out: CameraModel, R: np.ndarray, max_canvas: float = 3.0,
+                        on_overflow: str = "error") -> CameraModel:
+    """``out`` recentred on the smallest canvas that holds the rotated source field of view.
+
+    The source border and an interior grid are unprojected, rotated and projected by ``out``
+    (:func:`~camrot.geometry.models.rotated_extent`); ``W' = ceil(2 max|u'|)``, likewise H', bounded by
+    ``max_canvas`` x the source side as for the pinhole ``expand`` canvas.
+    """
+    if not (max_canvas > 0 and math.isfinite(max_canvas)):
+        raise ValueError(f"max_canvas must be a positive finite number, got {max_canvas!r}")
+    p = rotated_extent(src, out, R)
+    xmax, ymax = np.abs(p).max(0)
+    w = max(1, int(math.ceil(2 * xmax - 1e-6)))
+    h = max(1, int(math.ceil(2 * ymax - 1e-6)))
+    w, h = _bound(src.camera, w, h, max_canvas, on_overflow)  # type: ignore[arg-type]
+    return _centred(out, w, h)
+
+
+def valid_model_canvas(src: CameraModel, out: CameraModel, R: np.ndarray) -> CameraModel:
+    """``out`` recentred on the largest-area centred canvas whose every pixel is valid (no padding)."""
+    big = expand_model_canvas(src, out, R, max_canvas=3.0, on_overflow="clamp")
+    rm = build_ray_map(src, big, R)
+    a, b = largest_centred_rect(rm.valid, big.K[0, 2], big.K[1, 2])
+    w, h = int(math.floor(2 * a - 1)), int(math.floor(2 * b - 1))
+    for _ in range(8):
+        if w < 1 or h < 1:
+            break
+        cand = _centred(out, w, h)
+        if build_ray_map(src, cand, R).valid.all():
+            return cand
+        w, h = w - 2, h - 2
+    raise ValueError("the 'valid' canvas is empty for this rotation (no centred rectangle sees only the source)")
+
+
+def model_rotation(model: CameraModel | Camera, yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0,
+                   canvas: ModelCanvas | CameraModel | Camera = "expand", output: Output | CameraModel | None = None,
+                   focal: float | None = None, max_canvas: float = 3.0, on_overflow: str = "error",
+                   R: Any = None) -> ModelTransform:
+    """Rotate a camera of any model about its optical centre (angles in degrees, conventions.md signs).
+
+    Args:
+        model: the source :class:`~camrot.geometry.models.CameraModel` (a :class:`Camera` is a pinhole).
+        output: the destination model: ``None``/``'same'`` (the default: a rotated fisheye stays a
+            fisheye), ``'pinhole'`` (an undistorted pinhole of focal ``focal`` px, default the source's
+            focal at the optical axis: rotation and rectification in one warp), or a CameraModel.
+        canvas: ``'expand'`` (bound the rotated field of view, principal point centred), ``'same'``
+            (the output model's own K and size), ``'valid'`` (largest centred canvas without
+            padding), or an explicit destination model / Camera.
+        R: an explicit (3, 3) rotation (point transform) instead of angles.
+    Undistorted pinhole in and out (and no explicit canvas model) is exactly :func:`camrot.rotation`.
+    """
+    src = as_model(model)
+    out = _output_model(src, output, focal)
+    if src.is_pinhole and out.is_pinhole and not isinstance(canvas, CameraModel) and out is src:
+        T = rotation(src.camera, yaw, pitch, roll, canvas=canvas, max_canvas=max_canvas,  # type: ignore[arg-type]
+                     on_overflow=on_overflow, R=R)  # type: ignore[arg-type]
+        return ModelTransform(T.R, src, T.dst)
+    if R is None:
+        for name, v in (("yaw", yaw), ("pitch", pitch), ("roll", roll)):
+            if not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
+                raise ValueError(f"{name} must be a finite angle in degrees, got {v!r}")
+        A = camera_rotation(float(yaw), float(pitch), float(roll))
+    else:
+        A = _as_matrix("R", R, (3, 3))
+    if isinstance(canvas, (CameraModel, Camera)):
+        dst = as_model(canvas)
+    elif canvas == "same":
+        dst = out
+    elif canvas == "expand":
+        dst = expand_model_canvas(src, out, A, max_canvas, on_overflow)
+    elif canvas == "valid":
+        dst = valid_model_canvas(src, out, A)
+    else:
+        raise ValueError(f"canvas must be 'expand', 'same', 'valid' or a camera model, got {canvas!r}")
+    return ModelTransform(A, src, dst)
+
+
+def rectify(model: CameraModel, focal: float | None = None, canvas: ModelCanvas | CameraModel | Camera = "same",
+            **kw: Any) -> ModelTransform:
+    """Undistort to a pinhole (R = I unless yaw/pitch/roll/R are given): ``model_rotation(output='pinhole')``."""
+    return model_rotation(model, canvas=canvas, output="pinhole", focal=focal, **kw)
