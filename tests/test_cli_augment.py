@@ -182,3 +182,95 @@ def test_failure_is_reported_and_skipped(camrot_data: Path, tmp_path: Path, caps
     assert "00000000" in err and "failed" in err and "FAILED: 2 of 4 images failed (00000000, 01000000)" in err
     assert (out / "training" / "image_2" / "00000001.png").exists()
     assert not (out / "training" / "image_2" / "00000000.png").exists()
+
+
+# -- refusals and exit codes (issue: bad input gets a clear early error, nothing is lost) ---------------
+
+def _copy_tree(src: Path, dst: Path) -> Path:
+    import shutil
+    shutil.copytree(src, dst)
+    for p in dst.rglob("*"):
+        p.chmod(0o755 if p.is_dir() else 0o644)
+    return dst
+
+
+def _snapshot(root: Path) -> dict[str, bytes]:
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("name,where", [("omni3d_sunrgbd", "."), ("omni3d_sunrgbd", "aug"), ("kitti", "."),
+                                        ("kitti", "training"), ("kitti", "training/aug")])
+def test_out_inside_the_dataset_is_refused(camrot_data: Path, tmp_path: Path, capsys, name: str, where: str) -> None:
+    src = _copy_tree(camrot_data / name, tmp_path / name)
+    before = _snapshot(src)
+    assert _augment(src, src / where, "--workers", "1") == 2
+    assert "inside it" in capsys.readouterr().err
+    assert _snapshot(src) == before            # nothing written, nothing overwritten
+
+
+@pytest.mark.parametrize("opts,word", [(("--copies", "-2"), "--copies"), (("--copies", "0"), "--copies"),
+                                       (("--chunk", "-1"), "--chunk"), (("--chunk", "0"), "--chunk"),
+                                       (("--max-canvas", "-1"), "--max-canvas"), (("--max-canvas", "nan"), "--max-canvas"),
+                                       (("--limit", "-1"), "--limit"), (("--workers", "0"), "--workers"),
+                                       (("--p", "1.5"), "--p"), (("--mirror", "-0.1"), "--mirror"),
+                                       (("--yaw", "inf"), "--yaw"), (("--seed", "-1"), "--seed"),
+                                       (("--copies", "two"), "--copies")])
+def test_bad_values_are_refused_before_any_work(camrot_data: Path, tmp_path: Path, capsys, opts, word) -> None:
+    out = tmp_path / "out"
+    assert _augment(camrot_data / "omni3d_sunrgbd", out, *opts) == 2
+    assert word in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_a_refused_run_does_not_block_its_fix(camrot_data: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    assert _augment(camrot_data / "omni3d_sunrgbd", out, "--p", "1.5", "--workers", "1") == 2
+    assert _augment(camrot_data / "omni3d_sunrgbd", out, "--p", "1", "--workers", "1") == 0
+
+
+def test_a_file_where_a_dataset_folder_is_expected(camrot_data: Path, tmp_path: Path, capsys) -> None:
+    img = camrot_data / "kitti" / "training" / "image_2" / "000000.png"
+    assert _augment(img, tmp_path / "o") == 2
+    err = capsys.readouterr().err
+    assert "is a file" in err and "Expecting value" not in err
+    assert _augment(tmp_path / "missing", tmp_path / "o") == 2
+    assert "no such file or folder" in capsys.readouterr().err
+    (tmp_path / "afile").write_text("x")
+    assert _augment(camrot_data / "omni3d_sunrgbd", tmp_path / "afile", "--workers", "1") == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+
+
+def test_offline_copies_are_rotated_by_default(camrot_data: Path, tmp_path: Path) -> None:
+    """Without --p an offline copy always rotates (the presets' p=0.3 / 0.8 is for online use)."""
+    from camrot.io.omni3d import read_omni3d
+
+    out = tmp_path / "o"
+    assert _augment(camrot_data / "omni3d_sunrgbd", out, "--copies", "4", "--workers", "1") == 0
+    recs = read_omni3d(out / "omni3d_sunrgbd.json").images
+    assert len(recs) == 4 and all(r["camrot"]["fired"] for r in recs)
+
+
+def test_ctrl_c_stops_cleanly_and_resumes(camrot_data: Path, tmp_path: Path) -> None:
+    """SIGINT to the whole process group (as a terminal's Ctrl-C): rc 130, no traceback, and a rerun
+    of the same command completes to the same files as an uninterrupted run."""
+    opts = ["--copies", "6", "--yaw", "6", "--pitch", "4", "--roll", "5", "--p", "1", "--chunk", "1"]
+    ref, out = tmp_path / "ref", tmp_path / "int"
+    assert _augment(camrot_data / "kitti", ref, *opts, "--workers", "1") == 0
+    env = dict(os.environ, PYTHONPATH=str(REPO / "src"))
+    cmd = [sys.executable, "-m", "camrot", "augment", str(camrot_data / "kitti"), "--out", str(out), "--no-progress",
+           *opts, "--workers", "2"]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    done = out / STATE / "done"
+    t0 = time.time()
+    while time.time() - t0 < 120 and (not done.exists() or len(list(done.iterdir())) < 2):
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    err = err.decode()
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "resume" in err and "Traceback" not in err
+    n_done = len(list(done.iterdir()))
+    assert n_done < 12
+    assert _augment(camrot_data / "kitti", out, *opts, "--workers", "1") == 0
+    assert not list(out.rglob(".*.tmp"))
+    assert _tree(out) == _tree(ref)
