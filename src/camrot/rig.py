@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import zlib
 from dataclasses import dataclass
-from types import MappingProxyType
 from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
@@ -36,7 +35,7 @@ from .geometry.homography import apply_homography
 from .geometry.rig import (camera_boxes_to_cuboids, depth_map_from_points, extrinsic_direction, intrinsics4,
                            is_rigid, lidar_boxes_to_cuboids, projection_matrix, rigid_error, transform_cuboids,
                            transform_points, turn_extrinsic, turn_projection)
-from .geometry.rotations import is_rotation
+from .geometry.rotations import is_rotation, rot_y
 from .geometry.yaw import BoxMode, yaw_only_fit_camera
 from .policy import AngleRange, RandomCameraRotation
 from .targets import apply_to_sample
@@ -82,7 +81,7 @@ class RigCamera:
             ext[key] = _check_rigid(name, key, E)
         object.__setattr__(self, "name", str(name))
         object.__setattr__(self, "camera", camera)
-        object.__setattr__(self, "extrinsics", MappingProxyType(ext))
+        object.__setattr__(self, "extrinsics", ext)
 
     @property
     def lidar2img(self) -> np.ndarray:
@@ -209,7 +208,7 @@ class RigTransform:
                                  "general linear maps would make the extrinsics non-rigid")
             Ts[c.name] = T
         self.src = rig
-        self.transforms: Mapping[str, CameraTransform] = MappingProxyType(Ts)
+        self.transforms: Mapping[str, CameraTransform] = Ts
         self.dst = Rig([RigCamera(c.name, Ts[c.name].dst,
                                   {k: turn_extrinsic(k, Ts[c.name].R, E) for k, E in c.extrinsics.items()})
                         for c in rig])
@@ -389,7 +388,9 @@ def camera_labels(T: CameraTransform, instances: Mapping[str, Any], boxes: Any =
             idx = idx.copy()
             idx[idx < 0] = np.where(dist[np.arange(len(j)), j] < MATCH_TOL, j, -1)
         new = np.setdiff1d(np.arange(len(cL)), idx)
-        Rn, cn, sn = T.apply_cuboids(RL[new], cL[new], sL[new]) if len(new) else (RL[:0], cL[:0], sL[:0])
+        # the label the dataset would give it in the old camera (its yaw-only fit), then the turn
+        ry0, c0n, s0n, _ = yaw_only_fit_camera(RL[new], cL[new], sL[new], "keep_yaw")
+        Rn, cn, sn = T.apply_cuboids(rot_y(ry0), c0n, s0n) if len(new) else (RL[:0], cL[:0], sL[:0])
         _, vis_new = _visible(T, Rn, cn, sn)
         new = new[vis_new]
         R1, c1, s1 = np.concatenate([R1, Rn[vis_new]]), np.concatenate([c1, cn[vis_new]]), np.concatenate([s1, sn[vis_new]])
