@@ -55,8 +55,13 @@ def _centred_camera(cam: Camera, width: int, height: int) -> Camera:
     return Camera(centred_intrinsics(cam.K, width, height), width, height)
 
 
+def canvas_limit(cam: Camera, max_canvas: float) -> tuple[int, int]:
+    """The largest (W', H') the ``expand`` canvas may take for the bound ``max_canvas``."""
+    return int(math.floor(max_canvas * cam.width)), int(math.floor(max_canvas * cam.height))
+
+
 def _bound(cam: Camera, w: int, h: int, max_canvas: float, on_overflow: Overflow) -> tuple[int, int]:
-    limit_w, limit_h = int(math.floor(max_canvas * cam.width)), int(math.floor(max_canvas * cam.height))
+    limit_w, limit_h = canvas_limit(cam, max_canvas)
     if w <= limit_w and h <= limit_h:
         return w, h
     if on_overflow == "clamp":
@@ -79,15 +84,18 @@ def expand_canvas(cam: Camera, A: np.ndarray, max_canvas: float = 3.0,
     """
     if not (max_canvas > 0 and math.isfinite(max_canvas)):
         raise ValueError(f"max_canvas must be a positive finite number, got {max_canvas!r}")
-    fp = footprint(cam, A)
-    xmax, ymax = np.abs(fp).max(0)
+    w, h = _bound(cam, *expand_size(cam, A), max_canvas, on_overflow)
+    return _centred_camera(cam, w, h)
+
+
+def expand_size(cam: Camera, A: np.ndarray) -> tuple[int, int]:
+    """(W', H') of the ``expand`` canvas before any bound: ``ceil(2 max|u'|)``, ``ceil(2 max|v'|)``
+    over the footprint corners. Raises ValueError if the canvas is unbounded."""
+    xmax, ymax = np.abs(footprint(cam, A)).max(0)
     lim = 1e6 * max(cam.width, cam.height)
     if not (xmax < lim and ymax < lim):
         raise ValueError(f"the 'expand' canvas is unbounded (half-size {xmax:.3g}x{ymax:.3g} px)")
-    w = max(1, int(math.ceil(2 * xmax - 1e-6)))
-    h = max(1, int(math.ceil(2 * ymax - 1e-6)))
-    w, h = _bound(cam, w, h, max_canvas, on_overflow)
-    return _centred_camera(cam, w, h)
+    return max(1, int(math.ceil(2 * xmax - 1e-6))), max(1, int(math.ceil(2 * ymax - 1e-6)))
 
 
 def valid_canvas(cam: Camera, A: np.ndarray) -> Camera:
