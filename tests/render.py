@@ -84,6 +84,7 @@ class RigScene(Scene):
     ``render(RigScene(centre), K, R, w, h)`` where R = lidar2cam[:3, :3]."""
 
     def __init__(self, centre: np.ndarray) -> None:
+        super().__init__()
         o = np.asarray(centre, dtype=np.float64)
         planes = [((0.0, 0.0, 1.0), -1.84, (0.45, 0.5, 0.35)), ((1.0, 0.0, 0.0), 24.0, (0.55, 0.45, 0.5)),
                   ((-1.0, 0.0, 0.0), 20.0, (0.5, 0.55, 0.45)), ((0.0, 1.0, 0.0), 18.0, (0.4, 0.5, 0.6)),

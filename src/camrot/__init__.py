@@ -19,6 +19,7 @@ from pathlib import Path
 from . import geometry, policy
 from .geometry.camera import Camera
 from .policy import RandomCameraRotation, preset
+from .rig import RandomRigRotation, Rig, RigCamera, RigTransform, rig_rotation
 from .targets import TARGETS, apply_to_sample, register_target
 from .transform import CameraTransform, identity, linear, mirror, rotation
 
@@ -36,6 +37,7 @@ def sample_data(name: str = "") -> Path:
     return p
 
 __all__ = [
-    "Camera", "CameraTransform", "RandomCameraRotation", "TARGETS", "apply_to_sample", "geometry",
+    "Camera", "CameraTransform", "RandomCameraRotation", "RandomRigRotation", "Rig", "RigCamera", "RigTransform",
+    "rig_rotation", "TARGETS", "apply_to_sample", "geometry",
     "identity", "linear", "mirror", "policy", "preset", "presets", "register_target", "rotation", "sample_data",
 ]
