@@ -1,109 +1,195 @@
-"""Named targets for dict-in / dict-out use (albumentations style).
+"""One targets table for dict-in / dict-out use, shared by every backend.
 
-``TARGETS`` maps a sample key to a function ``(transform, value) -> dict of updated keys``.
-Register a new kind with :func:`register_target`; the random policy and the adapters use
-this table, so a new target works everywhere at once.
+Design: each entry of :data:`TARGETS` is a :class:`Target` rule: the sample key, the transform
+method that updates it, the *sibling* keys of the sample it reads (e.g. a ``points_mask``
+passed as the method's ``mask``), and the :func:`apply` options it accepts (e.g.
+``interpolation``). :func:`apply` walks a sample and calls the rules, duck-typed on method
+names, so the same table drives the numpy :class:`camrot.CameraTransform` (one sample:
+``image`` (H, W[, C]), ``points`` (N, 3), ...) and the torch
+:class:`camrot.torch.BatchedCameraTransform` (a batch: ``image`` (B, C, H, W), ``points``
+(B, N, 3), ...) alike. A backend serves a key by having the rule's method.
+
+Extend with :func:`register_target`, either as a method rule
+(``register_target("flow", method="warp_flow")``) or as a decorator over a handler
+``fn(T, value, **kwargs) -> {key: new_value, ...}`` that receives the declared siblings and options.
 """
 from __future__ import annotations
 
-from typing import Any, Callable
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .transform import CameraTransform
+from ._xp import cat, is_torch
+from .geometry.mirrors import FREE_AXIS
 
-TargetFn = Callable[[CameraTransform, Any], dict]
-TARGETS: dict[str, TargetFn] = {}
+Handler = Callable[..., dict]
 
 
-def register_target(key: str) -> Callable[[TargetFn], TargetFn]:
-    """Decorator: handle sample key ``key`` with ``fn(transform, value) -> {key: new_value, ...}``."""
-    def deco(fn: TargetFn) -> TargetFn:
-        TARGETS[key] = fn
+@dataclass(frozen=True)
+class Target:
+    """How one sample key is updated.
+
+    Attributes:
+        key: the sample key.
+        method: name of the transform method called as ``T.method(value, **kwargs)`` (its
+            result becomes ``out[key]``), unless ``handler`` is given.
+        siblings: sample key -> keyword of the method / handler, passed when present in the
+            sample (e.g. ``{"points_mask": "mask"}``).
+        options: names of :func:`apply` options forwarded as keywords when given.
+        handler: ``fn(T, value, **kwargs) -> dict of updated keys`` for targets whose update is
+            more than one method call (several output keys, layouts to unpack).
+    """
+
+    key: str
+    method: str | None = None
+    siblings: Mapping[str, str] = field(default_factory=dict)
+    options: tuple[str, ...] = ()
+    handler: Handler | None = None
+
+    def __call__(self, T: Any, value: Any, sample: Mapping[str, Any] | None = None, **options: Any) -> dict:
+        """The updated keys for ``value`` (``sample`` supplies the siblings)."""
+        kw = {arg: sample[k] for k, arg in self.siblings.items() if sample is not None and sample.get(k) is not None}
+        kw.update({k: v for k, v in options.items() if k in self.options})
+        if self.handler is not None:
+            return self.handler(T, value, **kw)
+        fn = getattr(T, self.method, None)
+        if fn is None:
+            raise TypeError(f"{type(T).__name__} has no method {self.method!r} for the sample key {self.key!r}")
+        return {self.key: fn(value, **kw)}
+
+
+TARGETS: dict[str, Target] = {}
+
+
+def register_target(key: str, method: str | None = None, siblings: Mapping[str, str] | None = None,
+                    options: tuple[str, ...] = ()) -> Any:
+    """Add a rule for sample key ``key``.
+
+    With ``method``, registers at once (``T.method(value)`` updates ``key``). Without it, returns a
+    decorator over a handler ``fn(T, value, **kwargs) -> {key: new_value, ...}``.
+    """
+    if not isinstance(key, str) or not key:
+        raise TypeError(f"a target key must be a non-empty str, got {key!r}")
+    if method is not None:
+        TARGETS[key] = Target(key, method, dict(siblings or {}), tuple(options))
+        return TARGETS[key]
+
+    def deco(fn: Handler) -> Handler:
+        TARGETS[key] = Target(key, None, dict(siblings or {}), tuple(options), fn)
         return fn
     return deco
 
 
-def _simple(key: str, method: str) -> None:
-    TARGETS[key] = lambda T, v: {key: getattr(T, method)(v)}
+for _key, _method in [("depth", "warp_depth"), ("disparity", "warp_disparity"), ("range", "warp_range"),
+                      ("mask", "warp_mask"), ("segmentation", "warp_segmentation"), ("nocs", "warp_nocs"),
+                      ("normals", "warp_normals"), ("pointmap", "warp_pointmap"), ("gravity", "apply_gravity")]:
+    register_target(_key, _method)
+register_target("image", "warp_image", options=("interpolation", "fill"))
+register_target("points", "apply_points", siblings={"points_mask": "mask"})
 
 
-for _key, _method in [("image", "warp_image"), ("depth", "warp_depth"), ("disparity", "warp_disparity"),
-                      ("range", "warp_range"), ("mask", "warp_mask"), ("segmentation", "warp_segmentation"),
-                      ("nocs", "warp_nocs"), ("normals", "warp_normals"), ("pointmap", "warp_pointmap"),
-                      ("points", "apply_points"), ("gravity", "apply_gravity")]:
-    _simple(_key, _method)
+def _as_bool(m: Any) -> Any:
+    return m.bool() if is_torch(m) else np.asarray(m).astype(bool)
 
 
 @register_target("K")
-def _k(T: CameraTransform, K: Any) -> dict:
-    return {"K": T.dst.K.copy()}
+def _k(T: Any, K: Any) -> dict:
+    """The destination intrinsics: (3, 3) float64, or (B, 3, 3) in the given tensor's float dtype."""
+    if is_torch(K):
+        return {"K": T.K.to(dtype=K.dtype if K.is_floating_point() else T.K.dtype)}
+    return {"K": np.array(T.K, dtype=np.float64)}
 
 
-@register_target("keypoints")
-def _keypoints(T: CameraTransform, kp: Any) -> dict:
-    """(N, 2) pixels, or (N, 3) with a visibility column that is AND-ed with the new visibility."""
-    kp = np.asarray(kp, dtype=np.float64)
-    if kp.ndim != 2 or kp.shape[1] not in (2, 3):
-        raise ValueError(f"keypoints must have shape (N, 2) or (N, 3), got {kp.shape}")
-    uv, vis = T.apply_pixels(kp[:, :2]) if len(kp) else (np.zeros((0, 2)), np.zeros(0, bool))
-    if kp.shape[1] == 3:
-        vis = vis & (kp[:, 2] > 0)
-        return {"keypoints": np.concatenate([uv, vis[:, None].astype(np.float64)], 1), "keypoints_visible": vis}
+@register_target("keypoints", siblings={"keypoints_mask": "mask"})
+def _keypoints(T: Any, kp: Any, mask: Any = None) -> dict:
+    """([B,] N, 2) pixels, or ([B,] N, 3) with a visibility column that is AND-ed with the new visibility."""
+    if not is_torch(kp):
+        kp = np.asarray(kp, dtype=np.float64)
+    if kp.ndim < 2 or kp.shape[-1] not in (2, 3):
+        raise ValueError(f"keypoints must have shape ([B,] N, 2) or ([B,] N, 3), got {tuple(kp.shape)}")
+    if kp.shape[-1] == 3:
+        seen = kp[..., 2] > 0
+        mask = seen if mask is None else _as_bool(mask) & seen
+    uv, vis = T.apply_pixels(kp[..., :2], **({} if mask is None else {"mask": mask}))
+    if kp.shape[-1] == 3:
+        flag = vis[..., None].to(uv.dtype) if is_torch(vis) else vis[..., None].astype(uv.dtype)
+        return {"keypoints": cat([uv, flag], -1), "keypoints_visible": vis}
     return {"keypoints": uv, "keypoints_visible": vis}
 
 
 @register_target("extrinsics")
-def _extrinsics(T: CameraTransform, ext: Any) -> dict:
-    """A (4, 4) or (3, 4) world->camera matrix, or a (R, t) pair."""
+def _extrinsics(T: Any, ext: Any) -> dict:
+    """World->camera matrices ([B,] 4, 4) or ([B,] 3, 4), or an (R, t) pair."""
     if isinstance(ext, (tuple, list)) and len(ext) == 2:
         return {"extrinsics": T.apply_extrinsics(*ext)}
-    E = np.asarray(ext, dtype=np.float64)
-    if E.shape not in ((4, 4), (3, 4)):
-        raise ValueError(f"extrinsics must be (4, 4), (3, 4) or an (R, t) pair, got {E.shape}")
-    R, t = T.apply_extrinsics(E[:3, :3], E[:3, 3])
-    out = E.copy()
-    out[:3, :3], out[:3, 3] = R, t
+    E = ext if is_torch(ext) else np.asarray(ext, dtype=np.float64)
+    if E.ndim < 2 or tuple(E.shape[-2:]) not in ((4, 4), (3, 4)):
+        raise ValueError(f"extrinsics must be ([B,] 4, 4), ([B,] 3, 4) or an (R, t) pair, got {tuple(E.shape)}")
+    R, t = T.apply_extrinsics(E[..., :3, :3], E[..., :3, 3])
+    out = E.clone() if is_torch(E) else E.copy()
+    out[..., :3, :3], out[..., :3, 3] = R, t
     return {"extrinsics": out}
 
 
-@register_target("cuboids")
-def _cuboids(T: CameraTransform, cub: dict, free_axis: int = 2, chirality: str = "safe") -> dict:
-    """dict(R (N,3,3), center (N,3), size (N,3) extents along object x,y,z[, corners (N,8,3)], ...).
+@register_target("cuboids", options=("free_axis", "chirality"))
+def _cuboids(T: Any, cub: Any, free_axis: int = FREE_AXIS, chirality: str = "safe") -> dict:
+    """dict(R ([B,] N, 3, 3), center ([B,] N, 3), size ([B,] N, 3) full extents along object x, y, z
+    [, corners ([B,] N, 8, 3)][, mask ([B,] N) padding][, free_axis]).
 
-    Adds ``box2d`` (clipped-projection 2D boxes in the new canvas) and ``in_front``. Other keys pass through.
+    Adds ``box2d`` (clipped-projection 2D boxes in the new canvas) and ``in_front``; other keys
+    pass through. Refused (ValueError) when the transform is not a similarity.
     """
     if not isinstance(cub, dict) or not {"R", "center", "size"} <= set(cub):
         raise ValueError("cuboids must be a dict with keys 'R', 'center' and 'size'")
     out = dict(cub)
-    if len(np.asarray(cub["center"])) == 0:
+    if not is_torch(cub["center"]) and len(np.asarray(cub["center"])) == 0:
         out.update(R=np.zeros((0, 3, 3)), center=np.zeros((0, 3)), size=np.zeros((0, 3)),
                    box2d=np.zeros((0, 4)), in_front=np.zeros(0, bool))
+        if "corners" in cub:
+            out["corners"] = np.zeros((0, 8, 3))
         return {"cuboids": out}
-    fa = cub.get("free_axis", free_axis)
-    R, c, s = T.apply_cuboids(cub["R"], cub["center"], cub["size"], free_axis=fa, chirality=chirality)
+    kw = dict(free_axis=cub.get("free_axis", free_axis), chirality=chirality)
+    if cub.get("mask") is not None:
+        kw["mask"] = cub["mask"]
+    R, c, s = T.apply_cuboids(cub["R"], cub["center"], cub["size"], **kw)
     out.update(R=R, center=c, size=s)
     if "corners" in cub:
-        out["corners"] = T.apply_corners(cub["corners"], free_axis=fa, chirality=chirality)
+        out["corners"] = T.apply_corners(cub["corners"], **kw)
     out["box2d"], out["in_front"] = T.boxes2d_from_cuboids(R, c, s)
     return {"cuboids": out}
 
 
-def apply_to_sample(T: CameraTransform, sample: dict, **options: Any) -> dict:
-    """Apply ``T`` to every known key of ``sample``; unknown keys pass through unchanged.
+def _known_options() -> set[str]:
+    return {o for t in TARGETS.values() for o in t.options}
 
-    Returns a new dict with the updated keys plus ``valid_mask`` and ``transform``. The input
-    is never mutated. ``options`` go to target functions that accept them (e.g. free_axis).
+
+def apply(T: Any, sample: Mapping[str, Any], **options: Any) -> dict:
+    """Apply ``T`` to every key of ``sample`` that :data:`TARGETS` knows; other keys pass through.
+
+    Works for a :class:`camrot.CameraTransform` (one sample) and a
+    :class:`camrot.torch.BatchedCameraTransform` (a batch). Returns a new dict with the updated
+    keys plus ``valid_mask`` and ``transform``; the input is never mutated. ``options`` go to the
+    rules that declare them: ``interpolation`` and ``fill`` (image), ``free_axis`` and
+    ``chirality`` (cuboids), and those of registered targets.
     """
+    if not isinstance(sample, Mapping):
+        raise TypeError(f"sample must be a dict, got {type(sample).__name__}")
+    unknown = set(options) - _known_options()
+    if unknown:
+        raise TypeError(f"unknown target options {sorted(unknown)}; known: {sorted(_known_options())}")
     out = dict(sample)
     for key, value in sample.items():
-        fn = TARGETS.get(key)
-        if fn is None or value is None:
-            continue
-        if key == "cuboids":
-            out.update(fn(T, value, **{k: v for k, v in options.items() if k in ("free_axis", "chirality")}))
-        else:
-            out.update(fn(T, value))
+        rule = TARGETS.get(key)
+        if rule is not None and value is not None:
+            out.update(rule(T, value, sample, **options))
     out["valid_mask"] = T.valid_mask()
     out["transform"] = T
     return out
+
+
+#: The name this function had before the table served both backends.
+apply_to_sample = apply
+
+#: The keys camrot itself defines (the parity test walks each of them on every backend).
+BUILTIN_TARGETS: frozenset[str] = frozenset(TARGETS)

@@ -16,10 +16,10 @@ import numpy as np
 from .backends import opencv as cvb
 from .geometry.camera import Camera, _as_matrix
 from .geometry.canvas import CanvasPolicy, Overflow, make_canvas
-from .geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners
+from .geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners, cuboid_similarity
 from .geometry.dense import linear_parts, range_factor, update_depth, update_disparity, update_normals, update_points
 from .geometry.homography import apply_homography, homography
-from .geometry.mirrors import MirrorAxis, chirality_fix, corner_permutation, mirror_matrix, mirrored_camera
+from .geometry.mirrors import FREE_AXIS, MirrorAxis, chirality_fix, corner_permutation, mirror_matrix, mirrored_camera
 from .geometry.rotations import camera_rotation, is_rotation
 
 Chirality = Literal["safe", "naive"]
@@ -43,6 +43,23 @@ def _check_finite(name: str, a: np.ndarray) -> None:
         total = float(a.sum(dtype=np.float64))
     if not math.isfinite(total) and not np.all(np.isfinite(a)):
         raise ValueError(f"{name} must be finite")
+
+
+def _padding(mask: Any, n: int) -> np.ndarray | None:
+    """An optional (N,) padding mask as bool (True = a real entry), checked against N entries."""
+    if mask is None:
+        return None
+    m = np.asarray(mask)
+    if m.shape != (n,):
+        raise ValueError(f"mask must have shape ({n},), got {m.shape}")
+    return m.astype(bool)
+
+
+def _keep_padding(new: np.ndarray, old: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
+    """``new`` where ``mask`` (N,) is True, ``old`` (padding) elsewhere."""
+    if mask is None:
+        return new
+    return np.where(mask.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)
 
 
 def _stack(name: str, X: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -106,7 +123,13 @@ class CameraTransform:
 
     @property
     def dst_size(self) -> tuple[int, int]:
+        """(width, height) of the destination canvas."""
         return self.dst.width, self.dst.height
+
+    @property
+    def K(self) -> np.ndarray:
+        """(3, 3) destination intrinsics (the new camera), read-only."""
+        return self.dst.K
 
     def __repr__(self) -> str:
         return (f"CameraTransform(R={np.round(self.R, 6).tolist()}, src={self.src.width}x{self.src.height}, "
@@ -243,33 +266,32 @@ class CameraTransform:
         return cvb.footprint_mask(self.H, self.H_inv, (self.src.width, self.src.height), self.dst_size)
 
     # -- sparse targets -----------------------------------------------------
-    def apply_points(self, X: Any) -> np.ndarray:
+    def apply_points(self, X: Any, mask: Any = None) -> np.ndarray:
         """Camera-frame points (N, 3) -> (N, 3): ``X' = R X``. Points behind the camera stay valid 3D points.
 
         float32 input stays float32 (e.g. LiDAR sweeps); anything else is computed in float64.
+        Entries where the optional padding ``mask`` (N,) is False stay as they are.
         """
-        return update_points(_points("points", X, 3, keep_float32=True), self.R)
+        P = _points("points", X, 3, keep_float32=True)
+        return _keep_padding(update_points(P, self.R), P, _padding(mask, len(P)))
 
     @cached_property
     def _linear_parts(self) -> tuple[float | None, np.ndarray]:
         return linear_parts(self.R)
 
     def _similarity(self) -> tuple[float, np.ndarray]:
-        s, Q = self._linear_parts
-        if s is None:
-            raise ValueError("a cuboid does not stay a cuboid under a non-similarity linear map (shear or "
-                             "non-uniform scale; see the paper's appendix 'Loss of Cuboid Structure'); "
-                             "transform its corners with apply_points instead")
-        return s, Q
+        s, Q = cuboid_similarity(self.R)
+        return float(s), Q
 
-    def apply_cuboids(self, R_obj: Any, center: Any, size: Any, free_axis: int = 2,
-                      chirality: Chirality = "safe") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def apply_cuboids(self, R_obj: Any, center: Any, size: Any, free_axis: int = FREE_AXIS,
+                      chirality: Chirality = "safe", mask: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Cuboids (N,3,3), (N,3), (N,3) -> (R_obj', center', size').
 
         ``R_obj' = Q R_obj`` (Q = R / s); under a mirror (det < 0) with ``chirality='safe'``
         the free object axis is negated, ``R_obj' = Q R_obj D``, so det stays +1 and corners
         keep their up/front meaning (re-ordered: see :meth:`apply_corners`). ``'naive'``
         keeps det = -1 (the paper's ablation "F"). ``center' = R center``, ``size' = s size``.
+        Entries where the optional padding ``mask`` (N,) is False stay as they are.
         """
         Ro = _stack("R_obj", R_obj, (3, 3))
         c = _stack("center", center, (3,))
@@ -283,9 +305,12 @@ class CameraTransform:
                 R_new = R_new @ chirality_fix(free_axis)
             elif chirality != "naive":
                 raise ValueError(f"chirality must be 'safe' or 'naive', got {chirality!r}")
-        return R_new, update_points(c, self.R), sz * s
+        m = _padding(mask, len(c))
+        return (_keep_padding(R_new, Ro, m), _keep_padding(update_points(c, self.R), c, m),
+                _keep_padding(sz * s, sz, m))
 
-    def apply_corners(self, corners: Any, free_axis: int = 2, chirality: Chirality = "safe") -> np.ndarray:
+    def apply_corners(self, corners: Any, free_axis: int = FREE_AXIS, chirality: Chirality = "safe",
+                      mask: Any = None) -> np.ndarray:
         """Cuboid corners (N, 8, 3), Omni3D order -> transformed corners (N, 8, 3).
 
         Under a chirality-safe mirror the corners are re-ordered, so that corner i equals
@@ -296,7 +321,7 @@ class CameraTransform:
         out = update_points(c, self.R)
         if self.is_mirror and chirality == "safe":
             out = out[:, corner_permutation(free_axis)]
-        return out
+        return _keep_padding(out, c, _padding(mask, len(c)))
 
     def apply_extrinsics(self, R_wc: Any, t_wc: Any) -> tuple[np.ndarray, np.ndarray]:
         """World->camera extrinsics (3,3),(3,) or batched -> (R R_wc, R t_wc)."""
@@ -313,11 +338,11 @@ class CameraTransform:
             raise ValueError(f"gravity must have shape (3,) or (N, 3), got {g.shape}")
         return g @ self.R.T
 
-    def apply_pixels(self, uv: Any) -> tuple[np.ndarray, np.ndarray]:
+    def apply_pixels(self, uv: Any, mask: Any = None) -> tuple[np.ndarray, np.ndarray]:
         """Pixels / 2D keypoints (N, 2) -> (uv' (N, 2), visible (N,)).
 
-        visible: the ray is in front of the new camera and uv' lies inside the canvas.
-        uv' is NaN where the ray is behind the new camera.
+        visible: the ray is in front of the new camera, uv' lies inside the canvas, and the
+        optional ``mask`` (N,) is True. uv' is NaN where the ray is behind the new camera.
         """
         p = _points("uv", uv, 2)
         out, w = apply_homography(self.H, p)
@@ -326,7 +351,8 @@ class CameraTransform:
         W, Hh = self.dst_size
         with np.errstate(invalid="ignore"):
             inside = (out[:, 0] >= -0.5) & (out[:, 0] <= W - 0.5) & (out[:, 1] >= -0.5) & (out[:, 1] <= Hh - 0.5)
-        return out, front & inside
+        m = _padding(mask, len(p))
+        return out, front & inside if m is None else front & inside & m
 
     def apply_boxes2d(self, boxes: Any, clip: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned 2D boxes [u0, v0, u1, v1] (N, 4) -> (boxes', visible).

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from .._xp import matvec, namespace
+from .._xp import cat, is_torch, like, matvec, mT, namespace
 from .mirrors import CORNER_SIGNS
 
 #: The 12 edges of a cuboid in Omni3D corner order.
@@ -48,58 +48,91 @@ def pose_from_corners(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
     return R, center, extent
 
 
-def clipped_projection_boxes(K: Any, corners: Any, near: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+def cuboid_similarity(A: Any) -> tuple[Any, Any]:
+    """(s, Q) with ``A = s Q``, Q orthogonal, for a point transform A (..., 3, 3); raise otherwise.
+
+    A cuboid stays a cuboid only under a scaled rotation or reflection: a shear or a
+    non-uniform scale turns it into a parallelepiped (the paper's appendix "Loss of Cuboid
+    Structure"), so every backend's cuboid update calls this first. s (...) and Q (..., 3, 3)
+    are in A's namespace (numpy or torch); a batch is refused if any of its maps is not a similarity.
+    """
+    xp = namespace(A)
+    det = xp.linalg.det(A)
+    s = xp.abs(det) ** (1.0 / 3.0)
+    Q = A / s[..., None, None]
+    err = xp.abs(Q @ mT(Q) - like(np.eye(3), Q))
+    worst = xp.amax(xp.amax(err, -1), -1)
+    tol = max(1e-9, 100 * float(xp.finfo(Q.dtype).eps))  # 1e-9 in float64, ~1e-5 in float32
+    if not bool((worst <= tol).all()):
+        raise ValueError("a cuboid does not stay a cuboid under a non-similarity linear map (shear or "
+                         "non-uniform scale; see the paper's appendix 'Loss of Cuboid Structure'); "
+                         "transform its corners with apply_points instead")
+    return s, Q
+
+
+def clipped_projection_boxes(K: Any, corners: Any, near: float = 0.05) -> tuple[Any, Any]:
     """Tight 2D boxes of cuboids from their projection, clipped at the plane z = ``near``.
 
     Args:
-        K: (3, 3) intrinsics of the camera the corners are expressed in.
-        corners: (N, 8, 3) camera-frame corners (Omni3D order).
+        K: (..., 3, 3) intrinsics of the camera the corners are expressed in.
+        corners: (..., N, 8, 3) camera-frame corners (Omni3D order).
         near: near-plane depth in metres; edge parts with z < near are cut away.
     Returns:
-        boxes (N, 4) as [u0, v0, u1, v1] (NaN where the whole cuboid is behind the plane),
-        in_front (N,) bool: some part of the cuboid lies in front of the plane.
+        boxes (..., N, 4) as [u0, v0, u1, v1] (NaN where the whole cuboid is behind the plane),
+        in_front (..., N) bool: some part of the cuboid lies in front of the plane.
+    numpy (float64) or torch (batched, in the corners' dtype).
     """
-    c = np.asarray(corners, dtype=np.float64)
-    K = np.asarray(K, dtype=np.float64)
-    if c[..., 2].min(initial=np.inf) >= near:  # every corner in front: no clipping needed
-        p = c @ K.T
-        uv = p[..., :2] / p[..., 2:3]
-        return np.concatenate([uv.min(1), uv.max(1)], 1), np.ones(len(c), bool)
-    a, b, keep = clip_segments_near(c[:, EDGES[:, 0]].reshape(-1, 3), c[:, EDGES[:, 1]].reshape(-1, 3), near)
-    pts = np.stack([a, b], 1).reshape(len(c), 24, 3)  # the clipped ends of the 12 edges
-    ok = np.repeat(keep.reshape(len(c), 12), 2, axis=1)
-    p = pts @ K.T
+    xp = namespace(K, corners)
+    if xp is np:
+        c, K = np.asarray(corners, dtype=np.float64), np.asarray(K, dtype=np.float64)
+    else:
+        c, K = corners, like(K, corners) if not is_torch(K) else K.to(dtype=corners.dtype)
+    Kb = K[..., None, :, :]  # one K per batch entry, shared by its N cuboids
+    if xp is np and c[..., 2].min(initial=np.inf) >= near:  # every corner in front: no clipping needed
+        uv = _dehomogenise(matvec(Kb, c))
+        return cat([np.amin(uv, -2), np.amax(uv, -2)], -1), np.ones(c.shape[:-2], bool)
+    a, b, keep = clip_segments_near(c[..., EDGES[:, 0], :], c[..., EDGES[:, 1], :], near)  # (..., N, 12, 3)
+    pts = cat([a, b], -2)  # the clipped ends of the 12 edges (..., N, 24, 3)
+    ok = cat([keep, keep], -1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        uv = p[..., :2] / p[..., 2:3]
-    uv = np.where(ok[..., None], uv, np.nan)
-    in_front = ok.any(1)
-    boxes = np.full((c.shape[0], 4), np.nan)
-    if in_front.any():
-        boxes[in_front, :2] = np.nanmin(uv[in_front], axis=1)
-        boxes[in_front, 2:] = np.nanmax(uv[in_front], axis=1)
+        uv = _dehomogenise(matvec(Kb, pts))
+    inf = float("inf")
+    lo = xp.amin(xp.where(ok[..., None], uv, inf), -2)
+    hi = xp.amax(xp.where(ok[..., None], uv, -inf), -2)
+    in_front = ok.any(-1)
+    boxes = xp.where(in_front[..., None], cat([lo, hi], -1), float("nan"))
     return boxes, in_front
 
 
-def clip_segments_near(a: np.ndarray, b: np.ndarray, near: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Clip 3D segments (M, 3)-(M, 3) to the half-space z >= near (camera frame).
+def _dehomogenise(p: Any) -> Any:
+    return p[..., :2] / p[..., 2:3]
 
-    Returns (a', b', keep (M,) bool); segments wholly behind the plane have keep False.
+
+def clip_segments_near(a: Any, b: Any, near: float) -> tuple[Any, Any, Any]:
+    """Clip 3D segments (..., 3)-(..., 3) to the half-space z >= near (camera frame).
+
+    Returns (a', b', keep (...) bool); segments wholly behind the plane have keep False. numpy or torch.
     """
-    a = np.asarray(a, np.float64)
-    b = np.asarray(b, np.float64)
-    za, zb = a[:, 2], b[:, 2]
+    xp = namespace(a, b)
+    if xp is np:
+        a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    za, zb = a[..., 2], b[..., 2]
     keep = (za >= near) | (zb >= near)
     dz = zb - za
-    t = (near - za) / np.where(dz == 0, 1.0, dz)
-    cut = a + (b - a) * t[:, None]
-    a = np.where(((za < near) & keep)[:, None], cut, a)
-    b = np.where(((zb < near) & keep)[:, None], cut, b)
+    t = (near - za) / xp.where(dz == 0, xp.ones_like(dz), dz)
+    cut = a + (b - a) * t[..., None]
+    a = xp.where(((za < near) & keep)[..., None], cut, a)
+    b = xp.where(((zb < near) & keep)[..., None], cut, b)
     return a, b, keep
 
 
-def clip_boxes(boxes: np.ndarray, width: int, height: int) -> np.ndarray:
-    """Clip [u0, v0, u1, v1] boxes (N, 4) to the image area [-0.5, W-0.5] x [-0.5, H-0.5]."""
-    b = np.asarray(boxes, dtype=np.float64).copy()
-    b[:, [0, 2]] = np.clip(b[:, [0, 2]], -0.5, width - 0.5)
-    b[:, [1, 3]] = np.clip(b[:, [1, 3]], -0.5, height - 0.5)
-    return b
+def clip_boxes(boxes: Any, width: int, height: int) -> Any:
+    """Clip [u0, v0, u1, v1] boxes (..., 4) to the image area [-0.5, W-0.5] x [-0.5, H-0.5] (NaN stays NaN).
+
+    numpy (float64 copy) or torch.
+    """
+    xp = namespace(boxes)
+    b = np.asarray(boxes, dtype=np.float64) if xp is np else boxes
+    u = xp.clip(b[..., 0::2], -0.5, width - 0.5)
+    v = xp.clip(b[..., 1::2], -0.5, height - 0.5)
+    return xp.stack([u[..., 0], v[..., 0], u[..., 1], v[..., 1]], -1)

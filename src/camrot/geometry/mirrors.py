@@ -10,6 +10,10 @@ from .camera import Camera
 
 MirrorAxis = Literal["horizontal", "vertical"]
 
+#: The object axis a chirality-safe mirror negates in Omni3D / KITTI boxes (x = length
+#: (heading), y = height (gravity), z = width): conventions.md, mirrors and chirality.
+FREE_AXIS = 2
+
 #: Omni3D / pytorch3d corner signs along the object's (x, y, z) axes, in corner-index order.
 CORNER_SIGNS = np.array([
     [-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1],
@@ -50,20 +54,26 @@ def mirrored_intrinsics(K: Any, width: int, height: int, axis: MirrorAxis = "hor
     return K
 
 
-def chirality_fix(free_axis: int = 2) -> np.ndarray:
+def check_free_axis(free_axis: Any) -> int:
+    """``free_axis`` as an int in {0, 1, 2}, or ValueError naming it."""
+    if isinstance(free_axis, bool) or not isinstance(free_axis, (int, np.integer)) or free_axis not in (0, 1, 2):
+        raise ValueError(f"free_axis must be 0, 1 or 2, got {free_axis!r}")
+    return int(free_axis)
+
+
+def chirality_fix(free_axis: int = FREE_AXIS) -> np.ndarray:
     """D = diag with -1 on the object's free axis (neither gravity nor heading).
 
     A mirrored cuboid pose is ``M @ R_obj @ D``, a proper rotation. Omni3D: x = length
     (heading), y = height (gravity), z = width, so ``free_axis=2``.
     """
-    if free_axis not in (0, 1, 2):
-        raise ValueError(f"free_axis must be 0, 1 or 2, got {free_axis!r}")
+    check_free_axis(free_axis)
     d = np.ones(3)
     d[free_axis] = -1.0
     return np.diag(d)
 
 
-def corner_permutation(free_axis: int = 2) -> np.ndarray:
+def corner_permutation(free_axis: int = FREE_AXIS) -> np.ndarray:
     """Index map ``perm`` with ``new_corners[i] = mirrored_corners[perm[i]]``.
 
     Negating the free axis swaps each corner with the one whose sign differs on that axis.
