@@ -7,6 +7,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 import camrot.torch as ct  # noqa: E402
+from camrot.geometry.dense import update_depth  # noqa: E402
 from test_torch_parity import core_transforms, interior, nyu_batch  # noqa: E402
 
 cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA GPU")
@@ -22,7 +23,8 @@ def _transform(nyu: dict, canvas, device: str, dtype=torch.float64) -> ct.Batche
     K = torch.tensor(np.stack(nyu["Ks"]), dtype=dtype, device=device)
     y, p, r = (torch.tensor([a[i] for a in nyu["angles"]], dtype=dtype, device=device) for i in range(3))
     m = torch.tensor([a[3] for a in nyu["angles"]], device=device)
-    return ct.rotation(K, nyu["images"][0].shape[:2], y, p, r, mirror=m, canvas=canvas)
+    size = canvas if isinstance(canvas, str) else canvas[::-1]  # the tests' (H, W) -> camrot's (W, H)
+    return ct.rotation(K, nyu["images"][0].shape[1::-1], y, p, r, mirror=m, canvas=size)
 
 
 @pytest.fixture(scope="module")
@@ -31,15 +33,16 @@ def nyu(camrot_data):
 
 
 def test_gpu_code_paths_agree_on_cpu(nyu):
-    """Off the CPU the grid is always masked for w <= 0 and no sample is copied exactly: same results."""
-    canvas = (500, 700)
-    T, G = _transform(nyu, canvas, "cpu"), _transform(nyu, canvas, "cpu")
-    G._cache["behind"], G._cache["exact"] = True, []
+    """Off the CPU the grid is batched, always masked for w <= 0, and no sample is copied exactly: same results."""
+    T = _transform(nyu, (500, 700), "cpu")
+    grid, w, valid = ct.homography_grid(T.H_inv, T.src_size, T.dst_size, torch.float32, behind=True, batched=True)
+    assert valid is None
+    G = ct.GridSampler(grid, T.src_size)
     img, depth = _bchw(nyu["images"], "cpu"), _bchw(nyu["depths"], "cpu")
-    assert torch.equal(T.grid(), G.grid())
-    assert torch.equal(T.warp_image(img), G.warp_image(img))
-    assert torch.equal(T.warp_depth(depth), G.warp_depth(depth))
-    assert torch.equal(T.valid_mask(), G.valid_mask())
+    assert torch.equal(T.grid(), grid) and torch.equal(T.w(), w)
+    assert torch.equal(T.warp_image(img), G.image(img))
+    assert torch.equal(T.warp_depth(depth), G.valued(depth[:, None], w[:, None], update_depth, mask=True)[:, 0])
+    assert torch.equal(T.valid_mask(), G.valid)
 
 
 @cuda
@@ -66,7 +69,7 @@ def test_cuda_matches_core(nyu, canvas):
 @cuda
 @pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16])
 def test_cuda_half_images_and_the_policy(nyu, dtype):
-    aug = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, mirror=0.5, canvas=(480, 640))
+    aug = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, mirror=0.5, canvas=(640, 480))
     g = torch.Generator(device="cuda").manual_seed(0)
     batch = {"image": (_bchw(nyu["images"], "cuda").to(dtype) / 255), "depth": _bchw(nyu["depths"], "cuda"),
              "K": torch.tensor(np.stack(nyu["Ks"]), dtype=torch.float32, device="cuda")}
@@ -84,6 +87,6 @@ def test_cuda_gradients_reach_the_image_and_the_angles():
     K = torch.tensor([[50.0, 0, 15.5], [0, 50.0, 11.5], [0, 0, 1]], device="cuda").expand(2, 3, 3)
     yaw = torch.tensor([3.0, -2.0], device="cuda", requires_grad=True)
     img = torch.rand(2, 3, 24, 32, device="cuda", requires_grad=True)
-    out = ct.rotation(K, (24, 32), yaw=yaw, mirror=torch.tensor([False, True], device="cuda")).warp_image(img)
+    out = ct.rotation(K, (32, 24), yaw=yaw, mirror=torch.tensor([False, True], device="cuda")).warp_image(img)
     (out * torch.rand_like(out)).sum().backward()
     assert img.grad.abs().sum() > 0 and yaw.grad.abs().min() > 0

@@ -18,9 +18,9 @@ def _K(B: int = 2) -> torch.Tensor:
 def _T(**kw):
     args = dict(yaw=torch.tensor([6.0, -4.0], dtype=torch.float64), pitch=torch.tensor([3.0, 2.0], dtype=torch.float64),
                 roll=torch.tensor([-5.0, 7.0], dtype=torch.float64), mirror=torch.tensor([False, True]),
-                canvas=(10, 12))
+                canvas=(12, 10))
     args.update(kw)
-    return ct.rotation(_K(), (H, W), **args)
+    return ct.rotation(_K(), (W, H), **args)
 
 
 @pytest.mark.parametrize("interpolation", ["bilinear", "bicubic", "nearest"])

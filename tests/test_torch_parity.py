@@ -89,7 +89,8 @@ def torch_transform(Ks: list, angles: list, src_hw: tuple, canvas, dtype=torch.f
     K = torch.tensor(np.stack(Ks), dtype=dtype, device=device)
     y, p, r = (torch.tensor([a[i] for a in angles], dtype=dtype, device=device) for i in range(3))
     m = torch.tensor([a[3] for a in angles], device=device)
-    return ct.rotation(K, src_hw, y, p, r, mirror=m, canvas=canvas)
+    size = canvas if isinstance(canvas, str) else canvas[::-1]  # the tests' (H, W) -> camrot's (W, H)
+    return ct.rotation(K, src_hw[::-1], y, p, r, mirror=m, canvas=size)
 
 
 def to_bchw(arrs: list) -> torch.Tensor:
@@ -129,7 +130,7 @@ def test_K_H_and_sampling_locations_match_core(nyu, canvas):
     h, w = nyu["images"][0].shape[:2]
     T = torch_transform(nyu["Ks"], nyu["angles"], (h, w), canvas)
     refs = core_transforms(nyu["Ks"], nyu["angles"], (h, w), canvas)
-    hd, wd = T.dst_size
+    wd, hd = T.dst_size
     g = T.grid(torch.float32).double().cpu().numpy()  # what grid_sample really samples
     u = ((g[..., 0] + 1) * w - 1) / 2
     v = ((g[..., 1] + 1) * h - 1) / 2
@@ -322,7 +323,7 @@ def test_rays_behind_the_source_camera_are_never_sampled(nyu):
     img = T.warp_image(to_bchw(nyu["images"][:2]), fill=7)
     depth = T.warp_depth(to_bchw(nyu["depths"][:2])).cpu().numpy()
     for b, Tc in enumerate(refs):
-        hd, wd = T.dst_size
+        wd, hd = T.dst_size
         a, bb, c = Tc.H_inv[2]
         wmap = a * np.arange(wd)[None] + bb * np.arange(hd)[:, None] + c
         behind = wmap <= 0
@@ -340,8 +341,8 @@ def test_expand_canvas_holds_every_core_expand_canvas(nyu):
     sizes = [(t.dst.height, t.dst.width) for t in core_transforms(nyu["Ks"], nyu["angles"], (h, w), "same")]
     for b, (y, p, r, m) in enumerate(nyu["angles"]):
         e = camrot.rotation(camrot.Camera(nyu["Ks"][b], w, h), y, p, r, canvas="expand").dst
-        assert e.height <= T.dst_size[0] and e.width <= T.dst_size[1]
-    assert T.dst_size == tuple(max(camrot.rotation(camrot.Camera(K, w, h), *a[:3]).dst.shape[i]
+        assert e.height <= T.dst_size[1] and e.width <= T.dst_size[0]
+    assert T.dst_size[::-1] == tuple(max(camrot.rotation(camrot.Camera(K, w, h), *a[:3]).dst.shape[i]
                                    for K, a in zip(nyu["Ks"], nyu["angles"])) for i in (0, 1))
     assert all(s == (h, w) for s in sizes)
     # every source pixel lands on the common canvas
@@ -378,8 +379,8 @@ def test_identity_and_pure_mirror_are_exact(nyu):
     h, w = nyu["images"][0].shape[:2]
     K = torch.tensor(np.stack(nyu["Ks"][:2]))
     img = to_bchw(nyu["images"][:2])
-    assert torch.equal(ct.identity(K, (h, w)).warp_image(img), img)
-    Tm = ct.rotation(K, (h, w), mirror=True)
+    assert torch.equal(ct.identity(K, (w, h)).warp_image(img), img)
+    Tm = ct.rotation(K, (w, h), mirror=True)
     assert torch.equal(Tm.warp_image(img), torch.flip(img, [-1]))
     assert torch.equal(Tm.warp_depth(to_bchw(nyu["depths"][:2])), torch.flip(to_bchw(nyu["depths"][:2]), [-1]))
     np.testing.assert_allclose(Tm.K_dst[0].cpu().numpy(), camrot.mirror(camrot.Camera(nyu["Ks"][0], w, h)).dst.K)
@@ -406,16 +407,16 @@ def test_bad_inputs_are_refused(nyu):
     bad = K.clone()
     bad[1, 0, 0] = -1
     with pytest.raises(ValueError, match="K\\[1\\]"):
-        ct.rotation(bad, (h, w))
-    T = ct.rotation(K, (h, w), yaw=3.0)
+        ct.rotation(bad, (w, h))
+    T = ct.rotation(K, (w, h), yaw=3.0)
     with pytest.raises(ValueError, match="does not match"):
         T.warp_image(torch.zeros(2, 3, h + 1, w))
     with pytest.raises(ValueError):
         T.warp_image(torch.zeros(2, 3, h, w), interpolation="area")
     with pytest.raises(ValueError, match="canvas"):
-        ct.rotation(K, (h, w), canvas="valid")
+        ct.rotation(K, (w, h), canvas="valid")
     with pytest.raises(ValueError):
-        ct.rotation(K, (h, w), yaw=torch.zeros(3))
+        ct.rotation(K, (w, h), yaw=torch.zeros(3))
 
 
 def test_expand_canvas_of_one_sample_is_the_core_expand_canvas(nyu):
@@ -424,6 +425,6 @@ def test_expand_canvas_of_one_sample_is_the_core_expand_canvas(nyu):
         T = torch_transform([K], [a], (h, w), "expand")
         Tc = camrot.rotation(camrot.Camera(K, w, h), *a[:3], canvas="expand")
         Tc = Tc.then(camrot.mirror(Tc.dst)) if a[3] else Tc
-        assert T.dst_size == (Tc.dst.height, Tc.dst.width)
+        assert T.dst_size == (Tc.dst.width, Tc.dst.height)
         np.testing.assert_allclose(T.K_dst[0].cpu().numpy(), Tc.dst.K, atol=1e-9, rtol=0)
         np.testing.assert_allclose(T.H[0].cpu().numpy(), Tc.H, atol=1e-9, rtol=1e-12)

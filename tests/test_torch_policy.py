@@ -71,7 +71,7 @@ def test_transforms_equal_the_core_policy_build(batch):
     aug = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, p=0.7, mirror=0.5, canvas="same")
     core = camrot.RandomCameraRotation(yaw=10, pitch=5, roll=5, p=0.7, mirror=0.5, canvas="same")
     prm = aug.sample_params(4, dtype=torch.float64, generator=torch.Generator().manual_seed(2))
-    T = aug.build(batch["K"], batch["image"].shape[-2:], prm)
+    T = aug.build(batch["K"], batch["image"].shape[:-3:-1], prm)
     h, w = batch["image"].shape[-2:]
     for b in range(4):
         p = camrot.RandomCameraRotation.Params(bool(prm["fired"][b]), float(prm["yaw"][b]), float(prm["pitch"][b]),
@@ -82,7 +82,7 @@ def test_transforms_equal_the_core_policy_build(batch):
 
 
 def test_forward_updates_every_key(batch):
-    aug = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, mirror=0.5, canvas=(400, 600), seed=0)
+    aug = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, mirror=0.5, canvas=(600, 400), seed=0)
     out, T = aug(batch)
     assert isinstance(aug, torch.nn.Module) and out["transform"] is T
     assert out["image"].shape == (4, 3, 400, 600) and out["depth"].shape == (4, 1, 400, 600)
@@ -110,7 +110,7 @@ def test_no_op_policy_is_the_identity(batch):
 
 
 def test_inverse_maps_predictions_back(batch):
-    aug = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, mirror=0.5, canvas=(520, 700), seed=1)
+    aug = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, mirror=0.5, canvas=(700, 520), seed=1)
     out, T = aug(batch)
     assert T.is_mirror.any() and not T.is_mirror.all()
     back = aug.inverse({k: out[k] for k in ("points", "points_mask", "cuboids", "keypoints", "depth", "image")})

@@ -7,24 +7,30 @@ import torch
 from torch import nn
 
 from ..geometry.canvas import Overflow
-from ..policy import AngleRange, _prob, _range
-from .transform import BatchedCameraTransform, Canvas, Interpolation, apply_to_batch, rotation
+from ..geometry.mirrors import FREE_AXIS
+from ..policy import AngleRange
+from ..policy import RandomCameraRotation as _CorePolicy
+from ..targets import apply
+from .factories import Canvas, rotation
+from .transform import BatchedCameraTransform, Interpolation
 
 
 class RandomCameraRotation(nn.Module):
     """Randomly rotate (and optionally mirror) every camera of a batch about its optical centre.
 
     The torch counterpart of :class:`camrot.RandomCameraRotation` for (B, C, H, W) batches after
-    collation; same parameters and the same draws (per sample 5 uniforms: fire, yaw, pitch, roll,
-    mirror), but drawn with torch on the batch's device.
+    collation; same parameters, the same default canvas (``'expand'``) and the same draws (per
+    sample 5 uniforms: fire, yaw, pitch, roll, mirror), but drawn with torch on the batch's device.
+    Unlike the core policy (dict in, dict out) ``forward`` returns ``(out, T)``.
 
     Args:
         yaw, pitch, roll: max angle in degrees (uniform in [-max, max]) or an explicit (low, high).
         p: probability that a sample's rotation fires (otherwise its angles are 0).
         mirror: probability of a horizontal, chirality-safe mirror (after the rotation).
-        canvas: ``'same'`` (K' = K), ``(H', W')`` (principal point at the canvas centre for every
-            sample, including samples whose rotation did not fire) or ``'expand'`` (the smallest
-            common canvas holding every sample's core expand canvas; one host sync per batch).
+        canvas: ``'expand'`` (default, as the core policy: the smallest common canvas holding every
+            sample's core expand canvas; one host sync per batch), ``'same'`` (K' = K, no sync) or
+            ``(W', H')`` (principal point at the canvas centre for every sample, including samples
+            whose rotation did not fire).
         interpolation, fill: for ``image``; masks, labels and depth are always nearest.
         free_axis, chirality: cuboid mirror convention (Omni3D: free_axis=2).
         seed: an int makes the module's own generator reproducible (per device); None uses
@@ -42,14 +48,14 @@ class RandomCameraRotation(nn.Module):
     """
 
     def __init__(self, yaw: AngleRange = 0.0, pitch: AngleRange = 0.0, roll: AngleRange = 0.0, p: float = 1.0,
-                 mirror: float = 0.0, canvas: Canvas = "same", interpolation: Interpolation = "bilinear",
-                 fill: float = 0.0, max_canvas: float = 3.0, on_overflow: Overflow = "error", free_axis: int = 2,
+                 mirror: float = 0.0, canvas: Canvas = "expand", interpolation: Interpolation = "bilinear",
+                 fill: float = 0.0, max_canvas: float = 3.0, on_overflow: Overflow = "error", free_axis: int = FREE_AXIS,
                  chirality: str = "safe", seed: int | None = None) -> None:
         super().__init__()
-        self.yaw, self.pitch, self.roll = _range("yaw", yaw), _range("pitch", pitch), _range("roll", roll)
-        self.p, self.mirror = _prob("p", p), _prob("mirror", mirror)
+        core = _CorePolicy(yaw, pitch, roll, p, mirror)  # the core's checks of ranges and probabilities
+        self.yaw, self.pitch, self.roll, self.p, self.mirror = core.yaw, core.pitch, core.roll, core.p, core.mirror
         if isinstance(canvas, str) and canvas not in ("same", "expand"):
-            raise ValueError(f"canvas must be 'same', 'expand' or a (height, width) size, got {canvas!r}")
+            raise ValueError(f"canvas must be 'same', 'expand' or a (width, height) size, got {canvas!r}")
         self.canvas = canvas if isinstance(canvas, str) else tuple(int(v) for v in canvas)
         if interpolation not in ("nearest", "bilinear", "bicubic"):
             raise ValueError(f"interpolation must be 'nearest', 'bilinear' or 'bicubic', got {interpolation!r}")
@@ -88,14 +94,20 @@ class RandomCameraRotation(nn.Module):
         return {"fired": fired, "yaw": ang[0], "pitch": ang[1], "roll": ang[2], "mirrored": u[:, 4] < self.mirror}
 
     def build(self, K: torch.Tensor, image_size: tuple[int, int], params: dict[str, torch.Tensor]) -> BatchedCameraTransform:
-        """The deterministic batched transform for drawn parameters."""
+        """The deterministic batched transform for drawn parameters (sizes (W, H)).
+
+        As in the core policy, a batch in which no rotation fires keeps its cameras and canvas.
+        """
+        canvas = self.canvas
+        if canvas == "expand" and not bool(params["fired"].any()):
+            canvas = "same"
         return rotation(K, image_size, params["yaw"], params["pitch"], params["roll"], mirror=params["mirrored"],
-                        canvas=self.canvas, max_canvas=self.max_canvas, on_overflow=self.on_overflow,
+                        canvas=canvas, max_canvas=self.max_canvas, on_overflow=self.on_overflow,
                         validate=K.device.type == "cpu")
 
     def sample_transform(self, K: torch.Tensor, image_size: tuple[int, int],
                          generator: torch.Generator | None = None) -> BatchedCameraTransform:
-        """Sample a batched transform for intrinsics K (B, 3, 3) and source size (H, W)."""
+        """Sample a batched transform for intrinsics K (B, 3, 3) and source size (W, H)."""
         dt = K.dtype if K.dtype in (torch.float32, torch.float64) else torch.float32
         return self.build(K, image_size, self.sample_params(K.shape[0], K.device, dt, generator))
 
@@ -108,17 +120,14 @@ class RandomCameraRotation(nn.Module):
         img, K = batch["image"], batch["K"]
         if not isinstance(img, torch.Tensor) or img.ndim != 4:
             raise TypeError("batch['image'] must be a (B, C, H, W) tensor")
-        T = self.sample_transform(K.to(img.device), tuple(img.shape[-2:]), generator)
+        T = self.sample_transform(K.to(img.device), (img.shape[-1], img.shape[-2]), generator)
         self.last_transform = T
-        T._use_workspace = img.device.type == "cpu"  # reuse big CPU buffers across calls...
-        try:
+        with T.reusing_buffers():  # big CPU buffers reused across calls, never handed out
             return self.apply(T, batch), T
-        finally:
-            T._release()  # ...and never hand them out: T recomputes its grid if used later
 
     def apply(self, T: BatchedCameraTransform, batch: dict) -> dict:
         """Apply a given batched transform to a batch dict with this module's options."""
-        return apply_to_batch(T, batch, interpolation=self.interpolation, fill=self.fill,
+        return apply(T, batch, interpolation=self.interpolation, fill=self.fill,
                               free_axis=self.free_axis, chirality=self.chirality)
 
     def inverse(self, batch: dict, transform: BatchedCameraTransform | None = None) -> dict:

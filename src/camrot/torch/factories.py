@@ -1,0 +1,120 @@
+"""Factories of :class:`~camrot.torch.transform.BatchedCameraTransform`: rotations (+ mirrors) and canvases.
+
+The (B, 3, 3) algebra is the core's (:mod:`camrot.geometry`); for CPU tensors outside autograd it
+runs on numpy views of them (LAPACK per 3x3 is slow in torch), elsewhere in torch on the device.
+"""
+from __future__ import annotations
+
+from typing import Any, Literal, Sequence
+
+import numpy as np
+import torch
+
+from .._xp import like
+from ..geometry.camera import Camera
+from ..geometry.canvas import Overflow, centred_intrinsics, expand_canvas
+from ..geometry.mirrors import mirror_matrix, mirrored_intrinsics
+from ..geometry.rotations import camera_rotation
+from .transform import BatchedCameraTransform, geometry_dtype, on_host, size_wh
+
+Canvas = Literal["same", "expand"] | tuple[int, int]
+
+_NP = {torch.float32: np.float32, torch.float64: np.float64, torch.bool: np.bool_}
+
+
+def _check_K(K: Any) -> None:
+    """conventions.md: frames and pixels checks on a batch of K (numpy, or torch with one host sync):
+    finite, upper-triangular, K22 != 0, fx, fy > 0."""
+    xp = np if isinstance(K, np.ndarray) else torch
+    ok = (xp.isfinite(K).all(-1).all(-1) & (K[..., 2, 2] != 0) & (K[..., 1, 0] == 0) & (K[..., 2, 0] == 0)
+          & (K[..., 2, 1] == 0) & (K[..., 0, 0] * K[..., 2, 2] > 0) & (K[..., 1, 1] * K[..., 2, 2] > 0))
+    if not bool(ok.all()):
+        bad = int(np.flatnonzero(~np.asarray(ok.cpu() if xp is torch else ok))[0])
+        raise ValueError(f"K[{bad}] = {K[bad].tolist()} is not a valid intrinsic matrix "
+                         "[[fx, s, cx], [0, fy, cy], [0, 0, 1]] with finite entries and fx, fy > 0")
+
+
+def _per_sample(name: str, x: Any, B: int, dtype: torch.dtype, device: torch.device, host: bool) -> Any:
+    """A (B,) array of ``x`` (scalar or (B,)): numpy if ``host``, else a tensor on ``device``."""
+    if host:
+        t = np.asarray(x.detach().numpy() if isinstance(x, torch.Tensor) else x, dtype=_NP[dtype])
+        if t.ndim == 0:
+            return np.full(B, t)
+    else:
+        t = torch.as_tensor(x, device=device).to(dtype)
+        if t.ndim == 0:
+            return t.expand(B)
+    if tuple(t.shape) != (B,):
+        raise ValueError(f"{name} must be a scalar or have shape ({B},), got {tuple(t.shape)}")
+    return t
+
+
+def expand_size(K: Any, A: Any, src_size: tuple[int, int], max_canvas: float = 3.0,
+                on_overflow: Overflow = "error") -> tuple[int, int]:
+    """Common canvas (W', H'): the core's ``expand`` canvas of every sample, the largest of each side (host sync)."""
+    w, h = src_size
+    f = lambda a: a.detach().double().cpu().numpy() if isinstance(a, torch.Tensor) else np.asarray(a, np.float64)  # noqa: E731
+    Ks, As = f(K), f(A)
+    cams = [expand_canvas(Camera(Ks[b], w, h), As[b], max_canvas, on_overflow) for b in range(len(Ks))]
+    return max(c.width for c in cams), max(c.height for c in cams)
+
+
+def rotation(K: torch.Tensor, image_size: Sequence[int], yaw: Any = 0.0, pitch: Any = 0.0, roll: Any = 0.0,
+             mirror: Any = False, canvas: Canvas = "same", R: torch.Tensor | None = None, degrees: bool = True,
+             max_canvas: float = 3.0, on_overflow: Overflow = "error", validate: bool = True) -> BatchedCameraTransform:
+    """Batched camera rotations (conventions.md: camera motion signs), each optionally followed by a horizontal mirror.
+
+    Args:
+        K: (B, 3, 3) source intrinsics; their dtype (float32 or float64) is the geometry dtype.
+        image_size: (W, H) of the source images, as the core's sizes.
+        yaw, pitch, roll: (B,) tensors or scalars, camera motion in degrees (radians if not
+            ``degrees``): +yaw turns right, +pitch tilts up, +roll rolls clockwise. Ignored if ``R``
+            (B, 3, 3) is given.
+        mirror: (B,) bool or a bool: mirror after the rotation (point transform diag(-1, 1, 1) @ R,
+            K' with cx' = W'-1-cx' and negated skew, as ``T.then(camrot.mirror(T.dst))``).
+        canvas: ``'same'`` (K' = K, size kept: the paper's "w/o Center" crop), ``(W', H')`` (every
+            K' with its principal point at the canvas centre ((W'-1)/2, (H'-1)/2), like the core's
+            expand / valid canvases), or ``'expand'``: the smallest common canvas holding every
+            sample's core ``expand`` canvas (reads the batch on the host: one device sync).
+        validate: check K (conventions.md: frames and pixels) with one host sync.
+    """
+    if not isinstance(K, torch.Tensor) or K.ndim != 3 or K.shape[1:] != (3, 3):
+        raise ValueError(f"K must be a (B, 3, 3) tensor, got "
+                         f"{tuple(K.shape) if isinstance(K, torch.Tensor) else type(K).__name__}")
+    src = size_wh("image_size", image_size)
+    dt, dev, B = geometry_dtype(K), K.device, K.shape[0]
+    if R is not None and (not isinstance(R, torch.Tensor) or R.shape != (B, 3, 3)):
+        raise ValueError(f"R must be a ({B}, 3, 3) tensor")
+    host = on_host(K, *(v for v in (yaw, pitch, roll, R) if isinstance(v, torch.Tensor)))
+    xp = np if host else torch
+    K = K.detach().numpy().astype(_NP[dt]) if host else K.to(dt)
+    if validate:
+        _check_K(K)
+    K = K / K[:, 2:3, 2:3]
+    if R is None:
+        A = camera_rotation(*(_per_sample(n, v, B, dt, dev, host) for n, v in
+                              (("yaw", yaw), ("pitch", pitch), ("roll", roll))), degrees=degrees)
+    else:
+        A = R.detach().numpy().astype(_NP[dt]) if host else R.to(dtype=dt, device=dev)
+    if isinstance(canvas, str) and canvas == "same":
+        dst, K_rot = src, K
+    elif isinstance(canvas, str) and canvas == "expand":
+        dst = expand_size(K, A, src, max_canvas, on_overflow)
+        K_rot = centred_intrinsics(K, *dst)
+    elif isinstance(canvas, str):
+        raise ValueError(f"canvas must be 'same', 'expand' or a (width, height) size, got {canvas!r}")
+    else:
+        dst = size_wh("canvas", canvas)
+        K_rot = centred_intrinsics(K, *dst)
+    m = _per_sample("mirror", mirror, B, torch.bool, dev, host)
+    M = like(mirror_matrix("horizontal"), A)
+    A = xp.where(m[:, None, None], M @ A, A)
+    K_dst = xp.where(m[:, None, None], mirrored_intrinsics(K_rot, dst[0], dst[1], "horizontal"), K_rot)
+    if host:
+        A, K, K_dst = (torch.from_numpy(np.ascontiguousarray(a, dtype=_NP[dt])) for a in (A, K, K_dst))
+    return BatchedCameraTransform(A, K, K_dst, src, dst)
+
+
+def identity(K: torch.Tensor, image_size: Sequence[int]) -> BatchedCameraTransform:
+    """Identity transforms on a batch of cameras of (W, H) images (same canvas)."""
+    return rotation(K, image_size)

@@ -1,0 +1,235 @@
+"""Sampling of dense maps at precomputed source locations: the one place camrot.torch calls grid_sample.
+
+A :class:`GridSampler` holds, for a batch, the source location of every destination pixel in
+``grid_sample``'s normalised coordinates (``align_corners=False``: source pixel u maps to
+``(2u + 1) / W - 1``, so integer coordinates are pixel centres; conventions.md: frames and
+pixels) and the valid mask. It warps images (bilinear, bicubic, nearest; any dtype), masks and
+labels (nearest, never blended) and valued maps (nearest, then a per-pixel value update),
+whatever produced the grid: the homography of a rotation (:func:`homography_grid`) or any
+per-pixel map (:func:`pixel_grid`, e.g. a camera model's unprojection and reprojection).
+
+Grids are float32 (float64 for float64 maps); float16 / bfloat16 maps are sampled in float32 and
+cast back, so the geometry never runs in half precision. Locations where nothing may be sampled
+(a ray behind the source camera) are set far outside [-1, 1], so every interpolation reads the
+zero padding there.
+"""
+from __future__ import annotations
+
+from typing import Any, Callable, Sequence
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .._xp import like
+from ..geometry.dense import plane_map
+from ..geometry.homography import w_plane
+from ._workspace import scratch
+
+FAR = 1e4  # normalised grid coordinate far outside [-1, 1] (zero padding for every interpolation)
+_EXACT_FLOAT = (torch.bool, torch.uint8, torch.int8, torch.int16)  # nearest through float32 is exact
+Buffer = Callable[[str, tuple, torch.dtype], torch.Tensor]
+
+
+def _fresh(device: torch.device) -> Buffer:
+    return lambda name, shape, dtype: torch.empty(shape, dtype=dtype, device=device)
+
+
+def normaliser(src_size: Sequence[int], ref: torch.Tensor) -> torch.Tensor:
+    """(2, 3) map from source pixels (u, v, 1) to grid_sample coordinates, for a (W, H) source."""
+    w, h = src_size
+    return like(np.array([[2.0 / w, 0.0, 1.0 / w - 1.0], [0.0, 2.0 / h, 1.0 / h - 1.0]]), ref)
+
+
+def valid_from_grid(grid: torch.Tensor) -> torch.Tensor:
+    """Bool (B, H', W'): ``max(|x|, |y|) < 1``, i.e. the source location lies inside
+    (-0.5, W-0.5) x (-0.5, H-0.5), so its nearest pixel exists (exact ties on the edge are outside)."""
+    return grid.detach().abs().amax(-1) < 1.0
+
+
+def pixel_grid(uv: torch.Tensor, src_size: Sequence[int], ok: torch.Tensor | None = None) -> torch.Tensor:
+    """Grid (B, H', W', 2) from source pixel locations ``uv`` (B, H', W', 2) of a (W, H) source.
+
+    ``ok`` (B, H', W') bool: where False (e.g. the ray misses the source camera) the location is
+    sent far outside, so nothing is sampled there. Differentiable in ``uv``.
+    """
+    n = normaliser(src_size, uv)
+    g = (uv * n[:, :2].diagonal() + n[:, 2]).clamp(-FAR, FAR)
+    return g if ok is None else torch.where(ok[..., None], g, -FAR)
+
+
+def homography_grid(H_inv: torch.Tensor, src_size: Sequence[int], dst_size: Sequence[int], dtype: torch.dtype,
+                    behind: bool, buffer: Buffer | None = None, batched: bool | None = None,
+                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    """Grid (B, H', W', 2), w map (B, H', W') and, on the CPU path, the valid mask of ``H_inv`` (dst -> src).
+
+    The planes of ``norm @ H_inv`` (x and y numerators) and of ``w_plane(H_inv)`` are two broadcast
+    affine ramps each (:func:`camrot.geometry.dense.plane_map`, so ``w`` is bit for bit the core's
+    w map); one division writes the grid. ``behind``: whether w <= 0 may occur on the canvas
+    (such locations are sent far outside). Without autograd on the CPU this runs per sample into
+    small reused buffers that stay in cache, and takes the valid mask in the same pass; elsewhere
+    it is batched (valid mask None: see :func:`valid_from_grid`). ``buffer(name, shape, dtype)``
+    allocates the grid and w (default: fresh tensors). ``batched=True`` forces the batched path.
+    """
+    (wd, hd), B, dev = dst_size, H_inv.shape[0], H_inv.device
+    buffer = buffer or _fresh(dev)
+    abc = torch.cat([normaliser(src_size, H_inv) @ H_inv, w_plane(H_inv)[:, None]], 1)  # x, y numerators; w
+    grad = torch.is_grad_enabled() and abc.requires_grad
+    if batched or grad or dev.type != "cpu":
+        planes = plane_map(abc, wd, hd, dtype)  # (B, 3, H', W')
+        wm = planes[:, 2]
+        if grad:
+            grid = (planes[:, :2] / planes[:, 2:]).permute(0, 2, 3, 1)
+        else:
+            grid = torch.empty((B, hd, wd, 2), dtype=dtype, device=dev)
+            torch.div(planes[:, :2], planes[:, 2:], out=grid.permute(0, 3, 1, 2))
+        if behind:
+            grid = torch.where((wm > 0)[..., None], grid.clamp(-FAR, FAR), -FAR)
+        return grid, wm, None
+    abc = abc.detach()
+    cplx = torch.complex64 if dtype == torch.float32 else torch.complex128
+    pairs = buffer("grid", (B, hd, wd), cplx)  # (x, y) interleaved: torch.complex is a fast interleave
+    wm = buffer("w", (B, hd, wd), dtype)
+    valid = torch.empty((B, hd, wd), dtype=torch.bool)
+    gxy = scratch("gxy", (2, hd, wd), dtype, dev)  # numerators, then grid coordinates, then |.|
+    slack = scratch("slack", (hd, wd), dtype, dev)
+    for b in range(B):
+        plane_map(abc[b, 2], wd, hd, dtype, out=wm[b])
+        plane_map(abc[b, :2], wd, hd, dtype, out=gxy)
+        gxy.div_(wm[b])
+        if behind:
+            gxy.clamp_(-FAR, FAR).masked_fill_(wm[b] <= 0, -FAR)
+        torch.complex(gxy[0], gxy[1], out=pairs[b])
+        # valid: max(|x|, |y|) < 1, as 1 - max clamped at 0 and read as bool (float -> bool is fast)
+        gxy.abs_()
+        torch.maximum(gxy[0], gxy[1], out=slack)
+        valid[b].copy_(slack.neg_().add_(1.0).clamp_(min=0))
+    return torch.view_as_real(pairs), wm, valid
+
+
+def dense_input(name: str, x: Any, batch: int, src_size: Sequence[int], device: torch.device,
+                channels: int | None = None) -> tuple[torch.Tensor, bool]:
+    """Check a dense map against a batch of (W, H) sources; return it as (B, C, H, W) and whether a
+    channel axis was added ((B, H, W) single-channel maps)."""
+    if not isinstance(x, torch.Tensor):
+        raise TypeError(f"{name} must be a torch tensor (B, C, H, W), got {type(x).__name__}")
+    squeeze = x.ndim == 3 and channels is None
+    x4 = x[:, None] if squeeze else x
+    w, h = src_size
+    if x4.ndim != 4 or x4.shape[0] != batch or tuple(x4.shape[-2:]) != (h, w):
+        hint = (" (sizes are (width, height), as in the core; this map matches the swapped size)"
+                if x4.ndim == 4 and tuple(x4.shape[-2:]) == (w, h) else "")
+        raise ValueError(f"{name} of shape {tuple(x.shape)} does not match the batch "
+                         f"(expected ({batch}, C, {h}, {w}) for sources of (width, height) = ({w}, {h})){hint}")
+    if channels is not None and x4.shape[1] != channels:
+        raise ValueError(f"{name} must have {channels} channels, got shape {tuple(x.shape)}")
+    if x4.device != device:
+        raise ValueError(f"{name} is on {x4.device} but the transform is on {device}")
+    return x4, squeeze
+
+
+class GridSampler:
+    """Warps (B, C, H, W) maps to (B, C, H', W') at a precomputed grid.
+
+    Args:
+        grid: (B, H', W', 2) float32 grid_sample coordinates (align_corners=False), or a callable
+            ``dtype -> grid`` that also serves float64 grids (float64 maps are sampled with them).
+        valid: (B, H', W') bool, True where the nearest source pixel exists (default: from the grid).
+        src_size: (W, H) of the sources.
+        exact: ``(b, dims)`` pairs: sample b is an exact pixel identity (dims ``()``) or flip
+            (``torch.flip`` dims) on an unchanged canvas, and is copied instead of resampled, so it
+            comes back bit for bit.
+    """
+
+    def __init__(self, grid: torch.Tensor | Callable[[torch.dtype], torch.Tensor], src_size: Sequence[int],
+                 valid: torch.Tensor | None = None, exact: Sequence[tuple[int, tuple[int, ...]]] = ()) -> None:
+        self._grid = grid if callable(grid) else (lambda dt, g=grid: g if dt == g.dtype else g.to(dt))
+        self.src_size = (int(src_size[0]), int(src_size[1]))
+        self._valid = valid
+        self.exact = list(exact)
+        self._index: torch.Tensor | None = None
+
+    def grid(self, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+        return self._grid(dtype)
+
+    @property
+    def valid(self) -> torch.Tensor:
+        """(B, H', W') bool valid mask."""
+        if self._valid is None:
+            self._valid = valid_from_grid(self.grid(torch.float32))
+        return self._valid
+
+    def sample(self, x: torch.Tensor, mode: str) -> torch.Tensor:
+        """grid_sample of a numeric (B, C, H, W) map in float32 (float64 stays float64), zero padding."""
+        dt = torch.float64 if x.dtype == torch.float64 else torch.float32
+        xs = x.to(dt)
+        out = F.grid_sample(xs, self.grid(dt), mode=mode, padding_mode="zeros", align_corners=False)
+        for b, dims in self.exact:
+            out[b] = xs[b].flip(dims) if dims else xs[b]
+        return out
+
+    def _nearest_index(self) -> torch.Tensor:
+        """(B, H'*W') int64 flat index of the nearest source pixel (grid_sample's rounding), -1 outside."""
+        if self._index is None:
+            w, h = self.src_size
+            g = self.grid(torch.float32).detach()
+            ix = torch.round(((g[..., 0] + 1) * w - 1) / 2)
+            iy = torch.round(((g[..., 1] + 1) * h - 1) / 2)
+            inside = (ix >= 0) & (ix <= w - 1) & (iy >= 0) & (iy <= h - 1)
+            self._index = torch.where(inside, iy * w + ix, -1.0).to(torch.int64).reshape(g.shape[0], -1)
+        return self._index
+
+    def nearest(self, x: torch.Tensor, fill: Any = 0) -> torch.Tensor:
+        """Nearest warp of (B, C, H, W) of any dtype; same dtype out, ``fill`` outside the valid mask."""
+        if x.is_floating_point() or x.dtype in _EXACT_FLOAT:
+            out = self.sample(x, "nearest")
+            if fill != 0:
+                out = torch.where(self.valid[:, None], out, float(fill))
+            return out.to(x.dtype) if x.dtype not in (torch.float32, torch.float64) else out
+        idx = self._nearest_index()  # wide integer labels: gather, never through float
+        flat = x.reshape(x.shape[0], x.shape[1], -1)
+        out = torch.gather(flat, 2, idx.clamp(min=0)[:, None].expand(-1, x.shape[1], -1))
+        out = torch.where(idx[:, None] >= 0, out, torch.as_tensor(fill, dtype=x.dtype, device=x.device))
+        return out.reshape(x.shape[0], x.shape[1], *self.valid.shape[1:])
+
+    def image(self, x: torch.Tensor, interpolation: str = "bilinear", fill: float = 0) -> torch.Tensor:
+        """Images / feature maps (B, C, H, W): float32/float64 as they are, float16/bfloat16 in float32,
+        integers rounded and saturated (like OpenCV). ``fill`` blends at the footprint edge exactly as
+        OpenCV's constant border (a coverage channel: ``out = sampled + fill (1 - coverage)``)."""
+        if interpolation == "nearest":
+            return self.nearest(x, fill)
+        if interpolation not in ("bilinear", "bicubic"):
+            raise ValueError(f"interpolation must be 'nearest', 'bilinear' or 'bicubic', got {interpolation!r}")
+        if not (x.is_floating_point() or x.dtype in _EXACT_FLOAT or x.dtype in (torch.int32, torch.int64)):
+            raise TypeError(f"{interpolation} interpolation needs a numeric image, got {x.dtype}")
+        xs = x
+        if fill != 0:
+            dt = torch.float64 if x.dtype == torch.float64 else torch.float32
+            xs = torch.cat([x.to(dt), torch.ones_like(x[:, :1], dtype=dt)], 1)
+        out = self.sample(xs, interpolation)
+        if fill != 0:
+            out = out[:, :-1] + float(fill) * (1 - out[:, -1:])
+        if not x.is_floating_point():
+            out = out.round()
+            if x.dtype != torch.bool:
+                info = torch.iinfo(x.dtype)
+                out = out.clamp(info.min, info.max)
+        return out.to(x.dtype)
+
+    def valued(self, x: torch.Tensor, factor: torch.Tensor, update: Callable, fill: float = 0,
+               mask: bool = False) -> torch.Tensor:
+        """Nearest sample of a (B, 1, H, W) value map, then ``update(values, factor (B, 1, H', W'))``
+        (e.g. :func:`camrot.geometry.dense.update_depth`). Outside the valid mask: ``fill`` when it is
+        non-zero or ``mask`` is set (e.g. where ``factor`` may be <= 0). Integer maps are rounded back."""
+        zs = self.sample(x, "nearest")
+        f = factor.to(zs.dtype)
+        if torch.is_grad_enabled() and (zs.requires_grad or f.requires_grad):
+            out = update(zs, f)
+        else:
+            out = update(zs, f, out=zs)  # in place on the fresh sample
+        if fill != 0 or mask:
+            out = torch.where(self.valid[:, None], out, float(fill))
+        if not x.is_floating_point():
+            info = torch.iinfo(x.dtype)
+            out = out.round().clamp(info.min, info.max)
+        return out.to(x.dtype)
