@@ -38,7 +38,7 @@ from .geometry.rig import (camera_boxes_to_cuboids, depth_map_from_points, extri
 from .geometry.rotations import is_rotation, rot_y
 from .geometry.yaw import BoxMode, yaw_only_fit_camera
 from .policy import AngleRange, RandomCameraRotation
-from .targets import apply_to_sample
+from .targets import apply as apply_targets
 from .transform import CameraTransform, identity, rotation
 
 __all__ = ["RigCamera", "Rig", "RigTransform", "RandomRigRotation", "rig_rotation", "camera_labels",
@@ -287,7 +287,7 @@ def _apply_camera(name: str, T: CameraTransform, d: Mapping[str, Any], c: RigCam
         plain = {k: v for k, v in d.items() if k not in _RIG_KEYS and extrinsic_direction(k) is None
                  and k not in _PROJECTIONS and k != "cam2img"}
         try:
-            out = apply_to_sample(T, plain, **options)
+            out = apply_targets(T, plain, **options)
         except (TypeError, ValueError) as e:
             raise type(e)(f"camera {name!r}: {e}") from None
         for k in d:

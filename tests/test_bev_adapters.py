@@ -1,0 +1,202 @@
+"""BEV layouts (BEVFusion, PETR / StreamPETR, BEVDet) on the real nuScenes sample.
+
+Oracle: the LiDAR points projected with each layout's *written-back* matrices (rebuilt the way
+that framework rebuilds them) land where H moves their old projections; labels equal K' R c.
+"""
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from camrot.adapters.bev import bevdet, bevfusion, petr
+from camrot.geometry import apply_homography
+from camrot.geometry.rig import matrix_to_quaternion, quaternion_to_matrix, rotation4, transform_points
+from camrot.io.nuscenes import CAMERAS, load_sample
+from camrot.rig import RandomRigRotation, Rig, rig_rotation
+
+DATA = Path(__file__).parent / "data" / "nuscenes_demo"
+ANGLES = {"CAM_FRONT": (6.0, 4.0, -5.0), "CAM_BACK_RIGHT": (-7.0, 2.0, 3.0)}
+
+
+@pytest.fixture(scope="module")
+def sample():
+    return load_sample(DATA)
+
+
+def _rig_T(sample):
+    return rig_rotation(Rig.from_sample({"cameras": {n: {"image": d["image"], "K": d["K"]}
+                                                     for n, d in sample["cameras"].items()}}), ANGLES)
+
+
+def _K4(K):
+    M = np.eye(4)
+    M[:3, :3] = K
+    return M
+
+
+def _points_follow(sample, T, P_old, P_new, name):
+    X = sample["points"][:, :3].astype(np.float64)
+    p0, p1 = transform_points(P_old, X), transform_points(P_new, X)
+    ok = (p0[:, 2] > 0.5) & (p1[:, 2] > 0.5)
+    uv0, uv1 = p0[ok, :2] / p0[ok, 2:], p1[ok, :2] / p1[ok, 2:]
+    inside = (uv0[:, 0] > 0) & (uv0[:, 0] < 1599) & (uv0[:, 1] > 0) & (uv0[:, 1] < 899)
+    uvH, _ = apply_homography(T[name].H, uv0[inside])
+    assert inside.sum() > 300
+    assert np.abs(uvH - uv1[inside]).max() <= 1e-6, name
+
+
+def _bevfusion_results(sample):
+    c = [sample["cameras"][n] for n in CAMERAS]
+    return {"img": [d["image"] for d in c], "camera_intrinsics": [_K4(d["K"]) for d in c],
+            "lidar2camera": [d["lidar2cam"] for d in c], "camera2lidar": [np.linalg.inv(d["lidar2cam"]) for d in c],
+            "camera2ego": [d["cam2ego"] for d in c], "lidar2image": [d["lidar2img"] for d in c],
+            "cam_names": list(CAMERAS), "lidar_aug_matrix": np.eye(4), "img_aug_matrix": [np.eye(4)] * 6}
+
+
+def test_bevfusion(sample):
+    res = _bevfusion_results(sample)
+    before = copy.deepcopy(res)
+    T = _rig_T(sample)
+    out = bevfusion(res, T)
+    for i, n in enumerate(CAMERAS):
+        R4 = rotation4(T[n].R)
+        _points_follow(sample, T, res["lidar2image"][i], out["lidar2image"][i], n)
+        # BEVFusion rebuilds lidar2image = camera_intrinsics @ lidar2camera: the same matrix
+        np.testing.assert_allclose(out["camera_intrinsics"][i] @ out["lidar2camera"][i], out["lidar2image"][i],
+                                   atol=1e-9)
+        np.testing.assert_allclose(out["camera2lidar"][i] @ out["lidar2camera"][i], np.eye(4), atol=1e-12)
+        np.testing.assert_allclose(out["camera2ego"][i], res["camera2ego"][i] @ R4.T, atol=1e-12)
+        assert out["img"][i].shape[:2] == (T[n].dst.height, T[n].dst.width)
+        assert out["camrot"][n]["applied"] == (n in ANGLES)
+    np.testing.assert_array_equal(out["lidar_aug_matrix"], np.eye(4))
+    assert all(np.array_equal(a, np.eye(4)) for a in out["img_aug_matrix"])
+    for k in before:
+        assert all(np.array_equal(a, b) for a, b in zip(np.atleast_1d(before[k]), np.atleast_1d(res[k])))
+
+
+def test_bevfusion_errors(sample):
+    res = _bevfusion_results(sample)
+    T = _rig_T(sample)
+    bad = {**res, "img_aug_matrix": [np.diag([0.5, 0.5, 1, 1])] + [np.eye(4)] * 5}
+    with pytest.raises(ValueError, match="CAM_FRONT.*img_aug_matrix.*before ImageAug3D"):
+        bevfusion(bad, T)
+    with pytest.raises(ValueError, match="'camera2ego' has 5 entries"):
+        bevfusion({**res, "camera2ego": res["camera2ego"][:5]}, T)
+    with pytest.raises(ValueError, match="missing key 'lidar2image'"):
+        bevfusion({k: v for k, v in res.items() if k != "lidar2image"}, T)
+    with pytest.raises(ValueError, match="CAM_BACK.*no image"):
+        bevfusion({**res, "img": res["img"][:3] + [None] + res["img"][4:]}, T)
+    nonrigid = [m.copy() for m in res["camera2ego"]]
+    nonrigid[1][:3, :3] *= 1.05
+    with pytest.raises(ValueError, match="CAM_FRONT_RIGHT.*'cam2ego'.*rigid"):
+        bevfusion({**res, "camera2ego": nonrigid}, T)
+
+
+def test_bevfusion_pil_and_policy(sample):
+    Image = pytest.importorskip("PIL.Image")
+    res = _bevfusion_results(sample)
+    res["img"] = [Image.fromarray(a) for a in res["img"]]
+    out = bevfusion(res, RandomRigRotation(yaw=5, pitch=2, roll=2, seed=0), key=3)
+    assert all(isinstance(x, Image.Image) for x in out["img"])
+    out2 = bevfusion(res, RandomRigRotation(yaw=5, pitch=2, roll=2, seed=0), key=3)
+    assert all(np.array_equal(a, b) for a, b in zip(out["lidar2image"], out2["lidar2image"]))
+
+
+def _petr_results(sample, with_3d=True):
+    c = [sample["cameras"][n] for n in CAMERAS]
+    b = sample["boxes_3d"].copy()
+    b[:, 2] -= b[:, 5] / 2   # mmdet3d 0.x LiDARInstance3DBoxes: bottom centre
+    res = {"img": [d["image"] for d in c], "intrinsics": [_K4(d["K"]) for d in c],
+           "extrinsics": [d["lidar2cam"].T for d in c], "lidar2img": [d["lidar2img"] for d in c],
+           "gt_bboxes": [d["instances"]["bbox"].astype(np.float32) for d in c],
+           "centers2d": [d["instances"]["center_2d"].astype(np.float32) for d in c],
+           "depths": [d["instances"]["depth"].astype(np.float32) for d in c],
+           "gt_labels": [d["instances"]["bbox_label"] for d in c], "cam_names": list(CAMERAS)}
+    if with_3d:
+        res["gt_bboxes_3d"], res["gt_labels_3d"] = b, sample["objects"]["bbox_label_3d"]
+    return res
+
+
+def test_petr(sample):
+    res = _petr_results(sample)
+    T = _rig_T(sample)
+    out = petr(res, T)
+    free = petr(_petr_results(sample, with_3d=False), T)
+    for i, n in enumerate(CAMERAS):
+        lidar2cam = out["extrinsics"][i].T          # PETR's row-vector form
+        np.testing.assert_allclose(lidar2cam, rotation4(T[n].R) @ sample["cameras"][n]["lidar2cam"], atol=1e-12)
+        np.testing.assert_allclose(out["intrinsics"][i] @ lidar2cam, out["lidar2img"][i], atol=1e-9)
+        _points_follow(sample, T, res["lidar2img"][i], out["lidar2img"][i], n)
+        assert out["centers2d"][i].dtype == np.float32 and out["gt_labels"][i].dtype == res["gt_labels"][i].dtype
+        m = len(out["depths"][i])
+        assert out["gt_bboxes"][i].shape == (m, 4) and out["centers2d"][i].shape == (m, 2)
+        # centers2d = K' (R c), depths = (R c)_z, for the centres of the LiDAR boxes
+        c_new = transform_points(lidar2cam, sample["boxes_3d"][:, :3])
+        p = c_new @ out["intrinsics"][i][:3, :3].T
+        for uv, z in zip(out["centers2d"][i], out["depths"][i]):
+            j = np.argmin(np.abs(p[:, 2] - z) + np.abs(p[:, :2] / p[:, 2:] - uv).sum(1))
+            assert abs(p[j, 2] - z) < 1e-4 and np.abs(p[j, :2] / p[j, 2] - uv).max() < 1e-3
+        if n not in ANGLES:
+            assert m == len(res["depths"][i])
+        # without 3D boxes, objects move by H: the same centres and depths for the kept ones
+        if n in ANGLES:
+            a = np.concatenate([free["centers2d"][i], free["depths"][i][:, None]], 1)
+            b = np.concatenate([out["centers2d"][i], out["depths"][i][:, None]], 1)
+            for row in a:
+                assert np.abs(b - row).max(1).min() < 2e-3
+
+
+def test_petr_layout_errors(sample):
+    res = _petr_results(sample)
+    T = _rig_T(sample)
+    with pytest.raises(ValueError, match="CAM_FRONT.*'extrinsics' looks column-form"):
+        petr({**res, "extrinsics": [sample["cameras"][n]["lidar2cam"] for n in CAMERAS]}, T)
+    short = [x.copy() for x in res["depths"]]
+    short[3] = short[3][:-1]
+    with pytest.raises(ValueError, match="CAM_BACK.*lengths disagree"):
+        petr({**res, "depths": short}, T)
+
+
+def test_bevdet(sample):
+    cams = {}
+    for n in CAMERAS:
+        d = sample["cameras"][n]
+        c2l = np.linalg.inv(d["lidar2cam"])
+        cams[n] = {"data_path": d["img_path"], "cam_intrinsic": d["K"],
+                   "sensor2ego_rotation": matrix_to_quaternion(d["cam2ego"][:3, :3]).tolist(),
+                   "sensor2ego_translation": d["cam2ego"][:3, 3].tolist(),
+                   "sensor2lidar_rotation": c2l[:3, :3], "sensor2lidar_translation": c2l[:3, 3],
+                   "ego2global_rotation": [1.0, 0.0, 0.0, 0.0], "ego2global_translation": [0.0, 0.0, 0.0]}
+    res = {"curr": {"cams": cams, "lidar2ego_rotation": [1.0, 0, 0, 0]}, "cam_names": list(CAMERAS),
+           "camrot_images": {n: sample["cameras"][n]["image"] for n in CAMERAS}}
+    before = copy.deepcopy(res)
+    T = _rig_T(sample)
+    out = bevdet(res, T)
+
+    def bevdet_lidar2img(info, lidar2ego):   # PointToMultiViewDepth's chain, from the raw values
+        c2e = np.eye(4)
+        c2e[:3, :3] = quaternion_to_matrix(info["sensor2ego_rotation"])
+        c2e[:3, 3] = info["sensor2ego_translation"]
+        return _K4(info["cam_intrinsic"]) @ np.linalg.inv(c2e) @ lidar2ego
+
+    for n in CAMERAS:
+        new, old = out["curr"]["cams"][n], res["curr"]["cams"][n]
+        _points_follow(sample, T, bevdet_lidar2img(old, sample["lidar2ego"]),
+                       bevdet_lidar2img(new, sample["lidar2ego"]), n)
+        # sensor2lidar (BEVDet's lidar2cam source) turned on its own
+        c2l = np.eye(4)
+        c2l[:3, :3], c2l[:3, 3] = new["sensor2lidar_rotation"], new["sensor2lidar_translation"]
+        np.testing.assert_allclose(np.linalg.inv(c2l), rotation4(T[n].R) @ sample["cameras"][n]["lidar2cam"],
+                                   atol=1e-9)
+        assert out["camrot_images"][n].shape[:2] == (T[n].dst.height, T[n].dst.width)
+        assert new["data_path"] == old["data_path"]
+    assert res["curr"]["cams"]["CAM_FRONT"]["sensor2ego_rotation"] == before["curr"]["cams"]["CAM_FRONT"]["sensor2ego_rotation"]
+    with pytest.raises(ValueError, match="CAM_BACK.*'cam_intrinsic'"):
+        bad = copy.deepcopy(res)
+        del bad["curr"]["cams"]["CAM_BACK"]["cam_intrinsic"]
+        bevdet(bad, T)
+    with pytest.raises(ValueError, match="CAM_FRONT_LEFT.*no image"):
+        bevdet({**res, "camrot_images": {n: v for n, v in res["camrot_images"].items() if n != "CAM_FRONT_LEFT"}}, T)
