@@ -48,7 +48,7 @@ from ..io.frames import read_rgb
 from ..policy import RandomCameraRotation
 from ..transform import CameraTransform
 from ._args import finite_float, nonnegative_int, positive_float, positive_int, probability
-from .engine import ENGINES, is_done, run_units
+from .engine import ENGINES, Progress, is_done, run_units
 
 log = logging.getLogger("camrot.cli.augment")
 
@@ -218,27 +218,6 @@ def augment_unit(cfg: Config, index: int, key: str, copy: int) -> dict:
     return (kitti_unit if cfg.fmt == "kitti" else omni3d_unit)(ctx, index, key, copy)
 
 
-class _Progress:
-    def __init__(self, total: int, initial: int, enabled: bool) -> None:
-        self.bar = None
-        if enabled:
-            try:
-                from tqdm import tqdm
-                self.bar = tqdm(total=total, initial=initial, unit="img", desc="augment", file=sys.stderr)
-            except ImportError:
-                log.info("install tqdm for a progress bar")
-        self.n, self.total = initial, total
-
-    def __call__(self, k: int) -> None:
-        self.n += k
-        if self.bar is not None:
-            self.bar.update(k)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-
-
 # -- command ----------------------------------------------------------------------------------------
 
 def _inside(a: Path, b: Path) -> bool:
@@ -328,7 +307,7 @@ def augment(cfg: Config, engine: str = "local", workers: int | None = None, limi
     done_dir = state / "done"
     n_done0 = sum(is_done(done_dir, name) for name, _ in units)
     t0 = time.perf_counter()
-    bar = _Progress(len(units), n_done0, progress)
+    bar = Progress(len(units), n_done0, progress, "augment", "img")
     results: list[dict] = []
     interrupted = False
     try:

@@ -13,6 +13,10 @@ for N samples (deterministic per seed: ``RandomCameraRotation.rng_for(key)``) an
   corners against the poses, cx far from the image centre (breaks flips that keep cx), R_cam not
   orthonormal, boxes behind the camera, KITTI's camera-2 offset, implausible depth units.
 
+Each check names its worst samples; the label check also fails when any one sample's median IoU is
+below the limit. A dataset with no samples, or with nothing to measure, fails; so does a sample that
+cannot be read (a missing image, a truncated or garbage velodyne file), which is named with its file.
+
 Exit code: 0 if every check passes, 1 if one fails (problems marked ERROR), 2 for bad arguments.
 """
 from __future__ import annotations
@@ -20,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -29,10 +32,14 @@ from typing import Any
 
 import numpy as np
 
+from ..geometry.canvas import canvas_limit, expand_size
 from ..geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners
-from ..policy import RandomCameraRotation
-from ..transform import CameraTransform, rotation
+from ..geometry.rotations import camera_rotation
 from ..io.datasets import FORMATS, Sample, open_dataset
+from ..policy import RandomCameraRotation
+from ..transform import CameraTransform
+from ._args import finite_float, nonnegative_int, positive_float, positive_int, probability, writable_file
+from .engine import Progress
 
 log = logging.getLogger("camrot.cli.check")
 
@@ -72,6 +79,19 @@ class Stats:
     behind: int = 0
     objects: int = 0
     failures: list[str] = field(default_factory=list)
+    sample_of: dict[str, list[str]] = field(default_factory=dict)   # stat name -> the sample of each value
+
+    def add(self, name: str, key: str, value: float) -> None:
+        """Record ``value`` of stat ``name`` (a list field) for sample ``key``."""
+        getattr(self, name).append(value)
+        self.sample_of.setdefault(name, []).append(key)
+
+    def worst(self, name: str, n: int = 3) -> list[dict]:
+        """The ``n`` samples with the largest values of stat ``name``: [{sample, value}]."""
+        per: dict[str, float] = {}
+        for k, v in zip(self.sample_of.get(name, []), getattr(self, name)):
+            per[k] = max(per.get(k, -np.inf), v)
+        return [dict(sample=k, value=v) for k, v in sorted(per.items(), key=lambda kv: -kv[1])[:n]]
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -210,36 +230,33 @@ def transform_checks(s: Sample, T: CameraTransform, points: np.ndarray | None, d
         if ok.any():
             moved, _ = T.apply_pixels(uv[ok])
             ref, _ = dst.project(X1[ok])
-            st.point_px.append(float(np.abs(moved - ref).max()))
+            st.add("point_px", s.key, float(np.abs(moved - ref).max()))
     cub = s.cuboids
     if cub is not None and len(cub["center"]):
         corners = s.box_corners
         R1, c1, e1 = T.apply_cuboids(cub["R"], cub["center"], cub["size"], free_axis=free_axis)
         rebuilt = cuboid_corners(R1, c1, e1)
         moved3d = T.apply_corners(corners, free_axis=free_axis)
-        st.pose_m.append(float(np.linalg.norm(rebuilt - moved3d, axis=-1).max()))
+        st.add("pose_m", s.key, float(np.linalg.norm(rebuilt - moved3d, axis=-1).max()))
         flat = corners.reshape(-1, 3)
         uv, z = src.project(flat)
         ok = (z > 0) & ((flat @ T.R.T)[:, 2] > 1e-6)
         if ok.any():
             moved, _ = T.apply_pixels(uv[ok])
             ref, _ = dst.project(T.apply_points(flat[ok]))
-            st.corner_px.append(float(np.abs(moved - ref).max()))
-        b0, f0 = _boxes(src, corners)
-        b1, f1 = _boxes(dst, rebuilt)
-        was_in = f0 & (b0[:, 2] > b0[:, 0]) & (b0[:, 3] > b0[:, 1])
-        now_in = f1 & (b1[:, 2] > b1[:, 0]) & (b1[:, 3] > b1[:, 1])
+            st.add("corner_px", s.key, float(np.abs(moved - ref).max()))
+        b0, f0 = clipped_projection_boxes(src.K, corners)
+        b0 = clip_boxes(b0, src.width, src.height)
+        b1, f1 = T.boxes2d_from_cuboids(R1, c1, e1)          # clipped to the new canvas
+        with np.errstate(invalid="ignore"):
+            was_in = f0 & (b0[:, 2] > b0[:, 0]) & (b0[:, 3] > b0[:, 1])
+            now_in = f1 & (b1[:, 2] > b1[:, 0]) & (b1[:, 3] > b1[:, 1])
         st.objects_in += int(was_in.sum())
         st.objects_left += int((was_in & ~now_in).sum())
     if depth is not None:
         mx, bad = depth_consistency(T, depth, rng)
-        st.depth_rel.append(mx)
+        st.add("depth_rel", s.key, mx)
         st.depth_bad.append(bad)
-
-
-def _boxes(cam: Any, corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    b, front = clipped_projection_boxes(cam.K, corners)
-    return np.where(front[:, None], clip_boxes(np.nan_to_num(b), cam.width, cam.height), 0.0), front
 
 
 # -- driver ---------------------------------------------------------------------------------
@@ -260,10 +277,51 @@ def _summ(v: list[float]) -> dict[str, float] | None:
     return dict(max=float(a.max()), median=float(np.median(a)), mean=float(a.mean()), n=int(a.size))
 
 
+def bound_hit(cam: Any, params: RandomCameraRotation.Params, max_canvas: float) -> bool:
+    """Would the unbounded ``expand`` canvas of this rotation exceed the ``max_canvas`` bound (so it is clamped)?"""
+    w, h = expand_size(cam, camera_rotation(params.yaw, params.pitch, params.roll))
+    lw, lh = canvas_limit(cam, max_canvas)
+    return w > lw or h > lh
+
+
+def check_sample(s: Sample, si: int, aug: RandomCameraRotation, transforms: int, st: Stats) -> None:
+    """Every consistency check of one sample under ``transforms`` random transforms."""
+    rng = aug.rng_for(si * 7919 + 1)
+    pts = s.points
+    if pts is not None and len(pts) > MAX_POINTS:
+        pts = pts[rng.choice(len(pts), MAX_POINTS, replace=False)]
+    depth = s.depth
+    if depth is None and s.points is not None:
+        depth = _sparse_depth(s.cam, s.points)
+    if pts is None and s.depth is not None:  # back-project a subsample of the depth map
+        v, u = np.nonzero(s.depth > 0)
+        sel = rng.choice(len(u), min(MAX_POINTS, len(u)), replace=False)
+        pts = s.cam.unproject(np.stack([u[sel], v[sel]], 1).astype(float), s.depth[v[sel], u[sel]].astype(float))
+    for j in range(transforms):
+        key_int = si * 1000 + j
+        params = aug.sample_params(aug.rng_for(key_int))
+        st.transforms += 1
+        try:
+            if params.fired and aug.canvas == "expand" and bound_hit(s.cam, params, aug.max_canvas):
+                st.bound_hit += 1
+            T = aug.build(s.cam, params)
+        except ValueError as e:
+            st.refused += 1
+            log.info("%s: transform %d refused: %s", s.key, j, e)
+            continue
+        transform_checks(s, T, pts, depth, st, aug.rng_for(key_int + 10**6))
+
+
 def run_check(path: str, fmt: str | None = None, samples: int = 50, transforms: int = 4, seed: int = 0,
-              args: argparse.Namespace | None = None, tol_px: float = 1e-3, tol_depth: float = 1e-4) -> dict:
-    """Run every check; returns the report dict (see ``--json``)."""
+              args: argparse.Namespace | None = None, tol_px: float = 1e-3, tol_depth: float = 1e-4,
+              progress: bool | None = False) -> dict:
+    """Run every check; returns the report dict (see ``--json``).
+
+    ``progress``: a progress bar on stderr (None: only if stderr is a terminal).
+    """
     t0 = time.perf_counter()
+    if samples < 0 or transforms < 1:
+        raise ValueError(f"samples must be >= 0 and transforms >= 1, got {samples} and {transforms}")
     ds = open_dataset(path, fmt)
     fmt = ds.fmt
     if args is None:
@@ -275,75 +333,76 @@ def run_check(path: str, fmt: str | None = None, samples: int = 50, transforms: 
         pick = np.sort(np.random.default_rng(seed).choice(len(keys), samples, replace=False))
         keys = [keys[i] for i in pick]
     st, problems = Stats(), {}
-    for si, key in enumerate(keys):
-        try:
-            s = ds.load(key)
-        except Exception as e:  # a broken sample is a dataset problem, not a crash
-            st.failures.append(f"{key}: {type(e).__name__}: {e}")
-            problems.setdefault("unreadable", Problem("ERROR", "unreadable", "samples that cannot be read")
-                                ).samples.append(key)
-            continue
-        data_checks(s, fmt, st, problems)
-        rng = aug.rng_for(si * 7919 + 1)
-        pts = s.points
-        if pts is not None and len(pts) > MAX_POINTS:
-            pts = pts[rng.choice(len(pts), MAX_POINTS, replace=False)]
-        depth = s.depth
-        if depth is None and s.points is not None:
-            depth = _sparse_depth(s.cam, s.points)
-        if pts is None and s.depth is not None:  # back-project a subsample of the depth map
-            v, u = np.nonzero(s.depth > 0)
-            sel = rng.choice(len(u), min(MAX_POINTS, len(u)), replace=False)
-            pts = s.cam.unproject(np.stack([u[sel], v[sel]], 1).astype(float), s.depth[v[sel], u[sel]].astype(float))
-        for j in range(transforms):
-            key_int = si * 1000 + j
-            params = aug.sample_params(aug.rng_for(key_int))
-            st.transforms += 1
+    if not keys:
+        problems["no_samples"] = Problem("ERROR", "no_samples", f"the {fmt} dataset at {path} holds no samples "
+                                         "(no images / calibration / records found)", ["*"])
+    bar = Progress(len(keys), 0, progress, "check", "sample")
+    try:
+        for si, key in enumerate(keys):
             try:
-                if params.fired and aug.canvas == "expand":
-                    W0 = rotation(s.cam, params.yaw, params.pitch, params.roll, max_canvas=1e6).dst
-                    if W0.width > math.floor(aug.max_canvas * s.cam.width) or \
-                            W0.height > math.floor(aug.max_canvas * s.cam.height):
-                        st.bound_hit += 1
-                T = aug.build(s.cam, params)
-            except ValueError as e:
-                st.refused += 1
-                log.info("%s: transform %d refused: %s", key, j, e)
+                s = ds.load(key)
+            except Exception as e:  # a broken sample is a dataset problem, not a crash
+                st.failures.append(f"{key}: {type(e).__name__}: {e}")
+                problems.setdefault("unreadable", Problem("ERROR", "unreadable", "samples that cannot be read "
+                                                          "(see 'failed sample')")).samples.append(key)
+                bar(1)
                 continue
-            transform_checks(s, T, pts, depth, st, aug.rng_for(key_int + 10**6))
-        log.info("checked %s (%d/%d)", key, si + 1, len(keys))
+            try:
+                data_checks(s, fmt, st, problems)
+                check_sample(s, si, aug, transforms, st)
+            except Exception as e:  # bad values in a sample (e.g. non-finite points): name it, go on
+                st.failures.append(f"{key}: {type(e).__name__}: {e}")
+                problems.setdefault("check_error", Problem("ERROR", "check_error", "samples whose checks raised "
+                                                           "(see 'failed sample')")).samples.append(key)
+            log.info("checked %s (%d/%d)", key, si + 1, len(keys))
+            bar(1)
+    finally:
+        bar.close()
     # consistency verdicts
     checks = []
 
-    def verdict(name: str, vals: list[float], limit: float, unit: str) -> None:
+    def verdict(name: str, stat: str, limit: float, unit: str) -> None:
+        vals = getattr(st, stat)
         sm = _summ(vals)
         ok = sm is None or sm["max"] <= limit
-        checks.append(dict(name=name, unit=unit, limit=limit, stats=sm, status="ok" if ok else "FAIL"))
+        worst = st.worst(stat)
+        checks.append(dict(name=name, unit=unit, limit=limit, stats=sm, status="ok" if ok else "FAIL", worst=worst))
         if not ok:
+            bad = [w["sample"] for w in st.worst(stat, len(vals)) if w["value"] > limit]
             problems.setdefault(name, Problem("ERROR", name, f"{name}: max {sm['max']:.3g} {unit} > {limit:g}")
-                                ).samples.append("*")
+                                ).samples.extend(bad)
 
-    verdict("reprojection of 3D points vs H", st.point_px, tol_px, "px")
-    verdict("reprojection of box corners vs H", st.corner_px, tol_px, "px")
-    verdict("cuboid pose vs moved corners", st.pose_m, 1e-6, "m")
-    verdict("depth: warped, lifted and rotated back", st.depth_rel, tol_depth, "rel")
-    # label-vs-projection agreement (data)
+    verdict("reprojection of 3D points vs H", "point_px", tol_px, "px")
+    verdict("reprojection of box corners vs H", "corner_px", tol_px, "px")
+    verdict("cuboid pose vs moved corners", "pose_m", 1e-6, "m")
+    verdict("depth: warped, lifted and rotated back", "depth_rel", tol_depth, "rel")
+    if keys and len(st.failures) < len(keys) and not any(c["stats"] for c in checks):
+        problems["nothing_checked"] = Problem(
+            "ERROR", "nothing_checked", "no 3D points, cuboids or depth were found to check: the dataset has no "
+            "labels, LiDAR or depth (or --format picked the wrong reader)", ["*"])
+    # label-vs-projection agreement (data): the median over all objects, and each sample's own median
     label = None
     if st.label_iou:
         iou = np.asarray(st.label_iou)
+        per = sorted(st.label_by_sample.items(), key=lambda kv: kv[1])
         label = dict(median_iou=float(np.median(iou)), min_iou=float(iou.min()),
-                     median_px=float(np.median(st.label_px)), max_px=float(np.max(st.label_px)), n=int(iou.size))
+                     median_px=float(np.median(st.label_px)), max_px=float(np.max(st.label_px)), n=int(iou.size),
+                     worst_sample=per[0][0], worst_sample_iou=per[0][1])
         limit = 0.75 if fmt == "kitti" else 0.9
-        ok = label["median_iou"] >= limit
+        bad = [k for k, v in per if v < limit]
+        ok = label["median_iou"] >= limit and not bad
         checks.append(dict(name="annotated 2D boxes vs projected 3D boxes", unit="IoU", limit=limit,
-                           stats=dict(median=label["median_iou"], min=label["min_iou"], n=label["n"]),
-                           status="ok" if ok else "FAIL"))
+                           stats=dict(median=label["median_iou"], min=label["min_iou"], n=label["n"],
+                                      worst_sample=per[0][0], worst_sample_median=per[0][1]),
+                           status="ok" if ok else "FAIL",
+                           worst=[dict(sample=k, value=v) for k, v in per[:3]]))
         if not ok:
             problems["label_projection"] = Problem(
                 "ERROR", "label_projection",
                 f"the 3D boxes projected with this K do not match the annotated 2D boxes (median IoU "
-                f"{label['median_iou']:.2f} < {limit}, median offset {label['median_px']:.1f} px): wrong intrinsics "
-                f"(cx, cy, f), or a wrong / swapped projection matrix (P2)", [k for k, v in st.label_by_sample.items() if v < limit])
+                f"{label['median_iou']:.2f}, median offset {label['median_px']:.1f} px; {len(bad)} of {len(per)} samples have a median IoU < {limit}, worst "
+                f"{per[0][0]} at {per[0][1]:.2f}): wrong intrinsics (cx, cy, f), a wrong / swapped projection matrix "
+                "(P2), or labels off in 3D", bad)
     if fmt == "nyu" and not st.depth_rel:
         problems["no_depth"] = Problem("ERROR", "no_depth", "no depth checked", ["*"])
     failed = [p for p in problems.values() if p.severity == "ERROR"]
@@ -409,6 +468,10 @@ def format_report(r: dict) -> str:
         for p in r["problems"]:
             where = ", ".join(p["samples"][:5]) + (" ..." if p["count"] > 5 else "")
             lines.append(f"  {p['severity']:5s} {p['code']}: {p['message']} [{where}]")
+    for c in r["checks"]:
+        w = c.get("worst") or []
+        if w and (c["status"] == "FAIL" or len(w) > 1):
+            lines.append(f"  worst samples, {c['name']}: " + ", ".join(f"{x['sample']} ({x['value']:.3g})" for x in w))
     for f in r["failures"]:
         lines.append(f"  failed sample {f}")
     lines.append("")
@@ -418,8 +481,9 @@ def format_report(r: dict) -> str:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        r = run_check(args.dataset, args.format, args.samples, args.transforms, args.seed, args, args.tol_px)
-    except (FileNotFoundError, ValueError) as e:
+        r = run_check(args.dataset, args.format, args.samples, args.transforms, args.seed, args, args.tol_px,
+                      progress=args.progress)
+    except (FileNotFoundError, NotADirectoryError, ValueError) as e:
         print(f"camrot check: {e}", file=sys.stderr)
         return 2
     if args.json is not None:
@@ -442,16 +506,21 @@ def register(subparsers: Any) -> None:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("dataset", help="dataset folder (KITTI root or training/, Omni3D folder or .json, NYU folder)")
     p.add_argument("--format", choices=FORMATS, help="force the format instead of detecting it")
-    p.add_argument("-n", "--samples", type=int, default=50, help="samples to check (random subset; 0 = all)")
-    p.add_argument("--transforms", type=int, default=4, help="random transforms per sample (default 4)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--yaw", type=float, help="max |yaw| in degrees (default: the paper's preset for the format)")
-    p.add_argument("--pitch", type=float)
-    p.add_argument("--roll", type=float)
-    p.add_argument("--mirror", type=float, help="mirror probability (default 0.5)")
+    p.add_argument("-n", "--samples", type=nonnegative_int, default=50,
+                   help="samples to check (random subset; 0 = all)")
+    p.add_argument("--transforms", type=positive_int, default=4, help="random transforms per sample (default 4)")
+    p.add_argument("--seed", type=nonnegative_int, default=0)
+    p.add_argument("--yaw", type=finite_float, help="max |yaw| in degrees (default: the paper's preset for the format)")
+    p.add_argument("--pitch", type=finite_float)
+    p.add_argument("--roll", type=finite_float)
+    p.add_argument("--mirror", type=probability, help="mirror probability (default 0.5)")
     p.add_argument("--canvas", choices=("expand", "same", "valid"), default="expand")
-    p.add_argument("--max-canvas", type=float, default=3.0, help="canvas bound, x source size (default 3)")
-    p.add_argument("--tol-px", type=float, default=1e-3, help="reprojection tolerance in px (default 1e-3)")
-    p.add_argument("--json", nargs="?", const="-", metavar="PATH",
+    p.add_argument("--max-canvas", type=positive_float, default=3.0, help="canvas bound, x source size (default 3)")
+    p.add_argument("--tol-px", type=positive_float, default=1e-3, help="reprojection tolerance in px (default 1e-3)")
+    p.add_argument("--json", nargs="?", const="-", metavar="PATH", type=writable_file,
                    help="machine-readable report: to stdout (no PATH) or to PATH (the table still prints)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--progress", dest="progress", action="store_true", default=None,
+                   help="progress bar on stderr (default: when stderr is a terminal)")
+    g.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
     p.set_defaults(func=run)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import logging
 import signal
+import sys
 import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -137,3 +138,29 @@ def run_units(fn: Callable[..., dict], units: Sequence[Unit], done_dir: str | Pa
     if workers <= 1:
         return serial(fn, todo, done_dir, progress)
     return local_pool(fn, todo, done_dir, progress, workers, chunk)
+
+
+class Progress:
+    """A tqdm bar on stderr (``enabled=None``: only when stderr is a terminal); ``progress(n)`` adds n."""
+
+    def __init__(self, total: int, initial: int = 0, enabled: bool | None = True, desc: str = "",
+                 unit: str = "it") -> None:
+        self.bar = None
+        if enabled is None:
+            enabled = sys.stderr.isatty()
+        if enabled:
+            try:
+                from tqdm import tqdm
+                self.bar = tqdm(total=total, initial=initial, unit=unit, desc=desc, file=sys.stderr)
+            except ImportError:
+                log.info("install tqdm for a progress bar")
+        self.n, self.total = initial, total
+
+    def __call__(self, k: int) -> None:
+        self.n += k
+        if self.bar is not None:
+            self.bar.update(k)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
