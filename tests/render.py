@@ -112,8 +112,8 @@ def render_rays(scene: Scene, rays: np.ndarray, R: np.ndarray, valid: np.ndarray
     ok = np.all(np.isfinite(d), 1) if valid is None else valid.reshape(-1) & np.all(np.isfinite(d), 1)
     d = np.where(ok[:, None], d / np.linalg.norm(np.where(ok[:, None], d, 1.0), axis=1, keepdims=True), 0.0)
     X, col = scene.cast(np.where(ok[:, None], d, [0.0, 0.0, 1.0]) @ R)
-    Xc = X @ R.T
-    hit = ok & np.all(np.isfinite(Xc), 1)
+    hit = ok & np.all(np.isfinite(X), 1)
+    Xc = np.where(hit[:, None], X, 0.0) @ R.T
     z = np.where(hit, Xc[:, 2], 0.0)
     rng = np.where(hit, np.linalg.norm(np.where(hit[:, None], Xc, 0.0), axis=1), 0.0)
     col = np.where(hit[:, None], col, 0.0)

@@ -27,7 +27,8 @@ from .geometry.cuboids import EDGES, clip_boxes, clip_segments_near, cuboid_corn
 from .geometry.dense import update_depth, update_disparity, update_normals, update_points
 from .geometry.models import CameraModel, Pinhole, as_model, largest_centred_rect, rotated_extent
 from .geometry.rotations import camera_rotation
-from .transform import CameraTransform, _points, _stack, rotation
+from .geometry.mirrors import FREE_AXIS
+from .transform import CameraTransform, _padding, _points, _stack, rotation
 
 ModelCanvas = Literal["expand", "same", "valid"]
 Output = Literal["same", "pinhole"]
@@ -112,6 +113,11 @@ class ModelTransform:
     @property
     def is_mirror(self) -> bool:
         return self._linear.is_mirror
+
+    @property
+    def K(self) -> np.ndarray:
+        """The destination model's affine part (3, 3) (its intrinsics for a pinhole)."""
+        return self.dst.K
 
     def inverse(self) -> "ModelTransform":
         """The transform from ``dst`` back to ``src``."""
@@ -220,18 +226,19 @@ class ModelTransform:
         return res
 
     # -- sparse targets: exact, from R alone -------------------------------------
-    def apply_points(self, X: Any) -> np.ndarray:
-        """Camera-frame points (N, 3): ``X' = R X``."""
-        return self._linear.apply_points(X)
+    def apply_points(self, X: Any, mask: Any = None) -> np.ndarray:
+        """Camera-frame points (N, 3): ``X' = R X`` (padding entries, ``mask`` False, unchanged)."""
+        return self._linear.apply_points(X, mask)
 
-    def apply_cuboids(self, R_obj: Any, center: Any, size: Any, free_axis: int = 2,
-                      chirality: str = "safe") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def apply_cuboids(self, R_obj: Any, center: Any, size: Any, free_axis: int = FREE_AXIS,
+                      chirality: str = "safe", mask: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Cuboids: ``R_obj' = R R_obj`` (chirality-safe under mirrors), ``center' = R center``, same size."""
-        return self._linear.apply_cuboids(R_obj, center, size, free_axis, chirality)  # type: ignore[arg-type]
+        return self._linear.apply_cuboids(R_obj, center, size, free_axis, chirality, mask)  # type: ignore[arg-type]
 
-    def apply_corners(self, corners: Any, free_axis: int = 2, chirality: str = "safe") -> np.ndarray:
+    def apply_corners(self, corners: Any, free_axis: int = FREE_AXIS, chirality: str = "safe",
+                      mask: Any = None) -> np.ndarray:
         """Cuboid corners (N, 8, 3), Omni3D order (re-ordered under a chirality-safe mirror)."""
-        return self._linear.apply_corners(corners, free_axis, chirality)  # type: ignore[arg-type]
+        return self._linear.apply_corners(corners, free_axis, chirality, mask)  # type: ignore[arg-type]
 
     def apply_extrinsics(self, R_wc: Any, t_wc: Any) -> tuple[np.ndarray, np.ndarray]:
         """World->camera extrinsics -> (R R_wc, R t_wc)."""
@@ -254,16 +261,19 @@ class ModelTransform:
         with np.errstate(invalid="ignore"):
             return (uv[..., 0] >= -0.5) & (uv[..., 0] <= W - 0.5) & (uv[..., 1] >= -0.5) & (uv[..., 1] <= H - 0.5)
 
-    def apply_pixels(self, uv: Any) -> tuple[np.ndarray, np.ndarray]:
+    def apply_pixels(self, uv: Any, mask: Any = None) -> tuple[np.ndarray, np.ndarray]:
         """Pixels / keypoints (N, 2) -> (uv' (N, 2), visible (N,)): unproject, rotate, project.
 
-        visible: the ray is inside both fields of view and uv' inside the canvas; uv' is NaN
-        where the ray leaves either field of view.
+        visible: the ray is inside both fields of view, uv' inside the canvas and the optional
+        ``mask`` (N,) True; uv' is NaN where the ray leaves either field of view.
         """
         if self._pinhole is not None:
-            return self._pinhole.apply_pixels(uv)
-        out, ok = self._map_pixels(_points("uv", uv, 2))
-        return out, ok & self._inside(out)
+            return self._pinhole.apply_pixels(uv, mask)
+        p = _points("uv", uv, 2)
+        out, ok = self._map_pixels(p)
+        vis = ok & self._inside(out)
+        m = _padding(mask, len(p))
+        return out, vis if m is None else vis & m
 
     def apply_boxes2d(self, boxes: Any, clip: bool = True, samples: int = 32) -> tuple[np.ndarray, np.ndarray]:
         """2D boxes [u0, v0, u1, v1] (N, 4) -> (boxes', visible): box of the mapped outline.

@@ -663,6 +663,7 @@ def largest_centred_rect(valid: np.ndarray, cx: float, cy: float) -> tuple[float
     starts = np.nonzero(first)[0]
     b = np.where(starts > 0, prefix[np.maximum(starts - 1, 0)], np.inf)
     a = du[starts]
-    area = np.where(np.isfinite(b), a * b, -1.0)
+    with np.errstate(invalid="ignore"):
+        area = np.where(np.isfinite(b), a * b, -1.0)
     k = int(np.argmax(area))
     return float(a[k]), float(b[k])
