@@ -61,4 +61,4 @@ def numpy1(session: nox.Session) -> None:
     session.install("-e", ".[test,ray]", "numpy>=1.26,<2", "opencv-python-headless>=4.8,<5")
     session.run("python", "-c", "import numpy, cv2; print('numpy', numpy.__version__, 'opencv', cv2.__version__)")
     session.run("python", "-m", "pytest", "-q", "-p", "no:cacheprovider", "tests", "--ignore=tests/mmdet3d",
-                *session.posargs)
+                "--ignore=tests/test_experiment_ci_run.py", *session.posargs)

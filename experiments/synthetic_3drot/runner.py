@@ -1,0 +1,85 @@
+"""Run many (task, arm, seed) configurations in parallel 1-thread processes, with progress and JSONL."""
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Iterable
+
+from .train import RunConfig, RunResult, run
+
+
+def _name(cfg: RunConfig) -> str:
+    return f"{cfg.task}/{cfg.arm}/seed{cfg.seed}"
+
+
+def _worker(cfg: RunConfig, verbose: bool) -> dict:
+    t0 = time.perf_counter()
+
+    def progress(it: int, loss: float) -> None:
+        if verbose and (it % 250 == 0 or it == cfg.iters):
+            print(f"    {_name(cfg):<28} it {it:>5}/{cfg.iters}  loss {loss:.4f}  {time.perf_counter() - t0:6.0f} s",
+                  file=sys.stderr, flush=True)
+
+    return asdict(run(cfg, progress))
+
+
+def run_many(configs: Iterable[RunConfig], jobs: int = 2, jsonl: Path | None = None,
+             verbose: bool = True) -> list[dict]:
+    """Run every config (``jobs`` processes, torch 1 thread each); append each finished run to ``jsonl``.
+
+    Returns the runs as dicts (``RunResult`` fields), in the order of ``configs``.
+    """
+    configs = list(configs)
+    if jobs < 1:
+        raise ValueError(f"jobs must be >= 1, got {jobs}")
+    if jsonl is not None:
+        jsonl.parent.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    out: dict[int, dict] = {}
+
+    def done(i: int, rec: dict) -> None:
+        out[i] = rec
+        if jsonl is not None:
+            with open(jsonl, "a") as fh:
+                fh.write(json.dumps(rec) + "\n")
+        if verbose:
+            el = time.perf_counter() - t0
+            eta = el / len(out) * (len(configs) - len(out))
+            m = rec["metrics"]
+            key = "abs_rel" if rec["config"]["task"] == "depth" else "TRANS"
+            vals = "  ".join(f"{key}@{t}={m[t][key]:.4f}" for t in m)
+            print(f"[{len(out)}/{len(configs)}] {_name(configs[i]):<28} {vals}  ({rec['train_s']:.0f} s train; "
+                  f"elapsed {el / 60:.1f} min, eta {eta / 60:.1f} min)", file=sys.stderr, flush=True)
+
+    if jobs == 1:
+        for i, c in enumerate(configs):
+            done(i, _worker(c, verbose))
+    else:
+        with mp.get_context("spawn").Pool(jobs, maxtasksperchild=1) as pool:
+            futures = [(i, pool.apply_async(_worker, (c, verbose))) for i, c in enumerate(configs)]
+            pending = dict(futures)
+            while pending:
+                for i, f in list(pending.items()):
+                    if f.ready():
+                        done(i, f.get())
+                        del pending[i]
+                time.sleep(0.2)
+    return [out[i] for i in range(len(configs))]
+
+
+def load_jsonl(path: Path) -> list[dict]:
+    """Runs from a JSONL file (a later line for the same task/arm/seed/iters replaces an earlier one)."""
+    recs: dict[tuple, dict] = {}
+    for line in Path(path).read_text().splitlines():
+        if line.strip():
+            r = json.loads(line)
+            c = r["config"]
+            recs[(c["task"], c["arm"], c["seed"], c["iters"], c["n_train"])] = r
+    return list(recs.values())
+
+
+__all__ = ["run_many", "load_jsonl", "RunConfig", "RunResult"]

@@ -1,0 +1,138 @@
+"""Train one (task, arm, seed) run and evaluate it on the fixed test sets.
+
+Determinism: torch runs with one thread, the model is initialised from ``torch.manual_seed(seed)``,
+the training renders, the batch order and the augmentation streams come from seeded numpy
+generators, so a run is a pure function of its :class:`RunConfig`. For a given seed every arm
+sees the same renders, the same initial weights and the same batch order: only the augmentation
+differs, which is what makes the per-seed deltas paired.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Callable
+
+import numpy as np
+import torch
+
+from camrot.metrics import evaluate_depth, gravity_error, trans_error
+
+from .data import Augmenter, Frames, Sample, box_uvz, test_set, train_set
+from .models import BoxNet, TinyUNet, rotation_from_6d
+from .scene import NYU_CAMERA
+
+MAX_DEPTH = 10.0
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One run. The defaults are the full experiment's."""
+    task: str = "depth"
+    arm: str = "none"
+    seed: int = 0
+    iters: int = 1000
+    batch: int = 32
+    lr: float = 2e-3
+    n_train: int = 1500
+    train_tilt: float = 2.0
+    n_test: int = 400
+    test_tilts: tuple[float, ...] = (2.0, 10.0, 15.0)
+    log_every: int = 50
+
+
+@dataclass
+class RunResult:
+    config: dict
+    losses: list[float]               # mean training loss of each log_every-iteration window
+    metrics: dict[str, dict[str, float]] = field(default_factory=dict)   # test tilt -> metric -> value
+    train_s: float = 0.0
+    n_params: int = 0
+
+
+def _images(samples: list[Sample]) -> torch.Tensor:
+    x = torch.from_numpy(np.stack([s.image for s in samples])).permute(0, 3, 1, 2)
+    return x.contiguous(memory_format=torch.channels_last)
+
+
+def _log_depth(samples: list[Sample]) -> tuple[torch.Tensor, torch.Tensor]:
+    d = np.stack([s.depth for s in samples])
+    v = np.stack([s.valid for s in samples])
+    return torch.from_numpy(np.log(np.where(v, d, 1.0))), torch.from_numpy(v)
+
+
+def _box_targets(samples: list[Sample]) -> torch.Tensor:
+    """(B, 9): u / W, v / H, log z, gravity axis (y column), length axis (x column, sign-canonical)."""
+    rows = []
+    for s in samples:
+        R = s.box_R
+        x = R[:, 0] if R[0, 0] >= 0 else -R[:, 0]      # a box is symmetric under 180 deg about its y axis
+        rows.append(np.r_[s.uvz[0] / NYU_CAMERA.width, s.uvz[1] / NYU_CAMERA.height, math.log(s.uvz[2]), R[:, 1], x])
+    return torch.tensor(np.array(rows), dtype=torch.float32)
+
+
+def _loss(task: str, model: torch.nn.Module, samples: list[Sample]) -> torch.Tensor:
+    out = model(_images(samples))
+    if task == "depth":
+        target, valid = _log_depth(samples)
+        return (out[:, 0] - target).abs()[valid].mean()          # L1 on log depth over valid pixels
+    return (out - _box_targets(samples)).abs().mean()
+
+
+@torch.no_grad()
+def _predict(model: torch.nn.Module, f: Frames, chunk: int = 200) -> np.ndarray:
+    model.eval()
+    outs = []
+    for i in range(0, len(f), chunk):
+        x = torch.from_numpy(f.images[i:i + chunk]).permute(0, 3, 1, 2).contiguous(memory_format=torch.channels_last)
+        outs.append(model(x).numpy())
+    return np.concatenate(outs).astype(np.float64)
+
+
+def evaluate(task: str, model: torch.nn.Module, f: Frames) -> dict[str, float]:
+    """Depth: ``camrot.metrics.evaluate_depth`` (max depth 10 m). Box: TRANS (cm), GRAV (deg), 5GRAV (%)."""
+    out = _predict(model, f)
+    if task == "depth":
+        return evaluate_depth(f.depth, np.exp(out[:, 0]), max_depth=MAX_DEPTH)
+    uv = out[:, :2] * np.array([NYU_CAMERA.width, NYU_CAMERA.height])
+    centre = NYU_CAMERA.unproject(uv, np.exp(out[:, 2]))
+    R = rotation_from_6d(torch.from_numpy(out[:, 3:])).numpy()
+    grav = gravity_error(R, f.box_R)
+    uvz = np.array([box_uvz(c) for c in f.box_center])
+    return {"TRANS": float(trans_error(centre, f.box_center).mean()), "GRAV": float(grav.mean()),
+            "5GRAV": float(100.0 * (grav < 5).mean()),
+            "uv_px": float(np.linalg.norm(uv - uvz[:, :2], axis=1).mean())}
+
+
+def run(cfg: RunConfig, progress: Callable[[int, float], None] | None = None) -> RunResult:
+    """Train ``cfg`` from scratch and evaluate it at every test tilt. ``progress(iteration, loss)``
+    is called every ``cfg.log_every`` iterations."""
+    torch.set_num_threads(1)
+    torch.manual_seed(cfg.seed)
+    train = train_set(cfg.seed, cfg.n_train, cfg.train_tilt, cfg.task)
+    model = (TinyUNet() if cfg.task == "depth" else BoxNet()).to(memory_format=torch.channels_last)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.iters, pct_start=0.1)
+    order = np.random.default_rng(np.random.SeedSequence([2, cfg.seed]))
+    aug = Augmenter(cfg.arm, seed=1000 * cfg.seed + 7)
+    losses, window = [], []
+    t0 = time.perf_counter()
+    model.train()
+    for it in range(cfg.iters):
+        idx = order.integers(0, len(train), cfg.batch)
+        loss = _loss(cfg.task, model, [aug(train, int(i)) for i in idx])
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        window.append(loss.item())
+        if len(window) == cfg.log_every or it == cfg.iters - 1:
+            losses.append(float(np.mean(window)))
+            window = []
+            if progress is not None:
+                progress(it + 1, losses[-1])
+    res = RunResult(config=asdict(cfg), losses=losses, train_s=time.perf_counter() - t0,
+                    n_params=sum(p.numel() for p in model.parameters()))
+    for tilt in cfg.test_tilts:
+        res.metrics[f"{tilt:g}"] = evaluate(cfg.task, model, test_set(cfg.n_test, tilt, cfg.task))
+    return res
