@@ -1,0 +1,99 @@
+"""Camera-model warps on torch batches: the cached ray maps of :mod:`camrot.model_transform`,
+batched and sampled with ``grid_sample`` (through :class:`~camrot.torch.sampling.GridSampler`).
+
+The maps are built once per (source model, destination model, R) by the core (numpy,
+float64 geometry) and moved to the batch's device; the value rules are the core's
+(:func:`camrot.geometry.dense.update_depth` with ``w = z_src / z_dst`` of each pixel's ray).
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+
+from ..geometry.dense import update_depth, update_disparity
+from ..model_transform import ModelTransform
+from .sampling import GridSampler, dense_input, pixel_grid
+
+
+class BatchedModelTransform:
+    """A batch of :class:`~camrot.model_transform.ModelTransform` that share source and destination sizes.
+
+    Args:
+        transforms: one ModelTransform per sample (or one, used for a batch of one).
+        device: where the grids live (the batch's device).
+    Methods mirror the core's: ``warp_image``, ``warp_mask``, ``warp_segmentation``, ``warp_depth``,
+    ``warp_disparity``, ``warp_range``, ``valid_mask``; inputs are (B, C, H, W) or (B, H, W).
+    """
+
+    def __init__(self, transforms: ModelTransform | Sequence[ModelTransform], device: Any = "cpu") -> None:
+        Ts = [transforms] if isinstance(transforms, ModelTransform) else list(transforms)
+        if not Ts or not all(isinstance(T, ModelTransform) for T in Ts):
+            raise TypeError("transforms must be a non-empty sequence of camrot ModelTransform")
+        sizes = {(T.src.size, T.dst_size) for T in Ts}
+        if len(sizes) != 1:
+            raise ValueError(f"every transform of a batch needs the same source and destination sizes, got {sorted(sizes)}")
+        self.transforms = Ts
+        self.device = torch.device(device)
+        self.src_size, self.dst_size = Ts[0].src.size, Ts[0].dst_size
+        maps = [T.map for T in Ts]
+        uv = torch.from_numpy(np.stack([np.stack([m.map_x, m.map_y], -1) for m in maps])).to(self.device)
+        ok = torch.from_numpy(np.stack([m.valid for m in maps])).to(self.device)
+        self._sampler = GridSampler(pixel_grid(uv, self.src_size, ok), self.src_size, valid=ok)
+        w = torch.from_numpy(np.stack([m.w for m in maps])).to(self.device)[:, None]
+        self._w_ok = torch.isfinite(w)
+        self._w = torch.where(self._w_ok, w, torch.ones_like(w))
+
+    def __len__(self) -> int:
+        return len(self.transforms)
+
+    @property
+    def grid(self) -> torch.Tensor:
+        """(B, H', W', 2) float32 grid_sample coordinates (align_corners=False)."""
+        return self._sampler.grid(torch.float32)
+
+    def valid_mask(self) -> torch.Tensor:
+        """(B, H', W') bool, the core's valid mask of each transform."""
+        return self._sampler.valid
+
+    def _in(self, name: str, x: Any) -> tuple[torch.Tensor, bool]:
+        return dense_input(name, x, len(self), self.src_size, self.device)
+
+    @staticmethod
+    def _out(x: torch.Tensor, squeeze: bool) -> torch.Tensor:
+        return x[:, 0] if squeeze else x
+
+    def warp_image(self, img: torch.Tensor, interpolation: str = "bilinear", fill: float = 0) -> torch.Tensor:
+        """Images / feature maps (B, C, H, W) -> (B, C, H', W'); ``fill`` outside the valid mask."""
+        x, sq = self._in("image", img)
+        return self._out(self._sampler.image(x, interpolation, fill), sq)
+
+    def warp_mask(self, mask: torch.Tensor, fill: Any = 0) -> torch.Tensor:
+        """Masks (B, [C,] H, W), nearest, same dtype."""
+        x, sq = self._in("mask", mask)
+        return self._out(self._sampler.nearest(x, fill), sq)
+
+    def warp_segmentation(self, seg: torch.Tensor, fill: Any = 0) -> torch.Tensor:
+        """Label maps (B, [C,] H, W), nearest, never blended."""
+        x, sq = self._in("segmentation", seg)
+        return self._out(self._sampler.nearest(x, fill), sq)
+
+    def warp_range(self, rng: torch.Tensor, fill: float = 0) -> torch.Tensor:
+        """Range maps (distance along the ray), nearest; unchanged by rotations."""
+        x, sq = self._in("range", rng)
+        return self._out(self._sampler.nearest(x, fill), sq)
+
+    def _valued(self, name: str, v: torch.Tensor, update: Any, fill: float) -> torch.Tensor:
+        x, sq = self._in(name, v)
+        out = self._sampler.valued(x, self._w, update, fill, mask=True)
+        out = torch.where(self._w_ok, out, torch.as_tensor(fill, dtype=out.dtype, device=out.device))
+        return self._out(out, sq)
+
+    def warp_depth(self, depth: torch.Tensor, fill: float = 0) -> torch.Tensor:
+        """z-depth (B, [1,] H, W): nearest, then ``z' = z / w`` (``w = z_src / z_dst`` of the ray)."""
+        return self._valued("depth", depth, update_depth, fill)
+
+    def warp_disparity(self, disparity: torch.Tensor, fill: float = 0) -> torch.Tensor:
+        """Disparity / inverse z-depth: nearest, then ``d' = d w``."""
+        return self._valued("disparity", disparity, update_disparity, fill)

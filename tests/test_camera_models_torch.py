@@ -1,0 +1,54 @@
+"""camrot.torch.remap: camera-model ray maps batched on torch with grid_sample, against the core's cv2.remap."""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from camrot.geometry.models import DoubleSphere, KannalaBrandt  # noqa: E402
+from camrot.model_transform import model_rotation  # noqa: E402
+from camrot.torch.remap import BatchedModelTransform  # noqa: E402
+
+W, H = 160, 120
+KB = KannalaBrandt(np.array([[55.0, 0, 81.0], [0, 55.0, 59.0], [0, 0, 1]]), W, H, k1=0.05, k2=-0.01)
+DS = DoubleSphere(np.array([[45.0, 0, 79.5], [0, 45.0, 59.5], [0, 0, 1]]), W, H, xi=-0.2, alpha=0.55)
+
+
+def _batch(model):
+    return [model_rotation(model, yaw=y, pitch=p, roll=r, canvas="same") for y, p, r in ((10, 0, 5), (-20, 8, 0))]
+
+
+@pytest.mark.parametrize("model", [KB, DS], ids=["kb", "ds"])
+def test_torch_matches_core(model):
+    Ts = _batch(model)
+    bt = BatchedModelTransform(Ts)
+    rng = np.random.default_rng(0)
+    img = rng.random((2, H, W, 3)).astype(np.float32)
+    img = np.stack([cv2.GaussianBlur(i, (0, 0), 2.0) for i in img])  # smooth: compare sampling, not noise
+    out = bt.warp_image(torch.from_numpy(img).permute(0, 3, 1, 2)).permute(0, 2, 3, 1).numpy()
+    for b, T in enumerate(Ts):
+        v = T.valid_mask()
+        assert np.array_equal(bt.valid_mask()[b].numpy(), v)
+        ref = T.warp_image(img[b])
+        inner = cv2.erode(v.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        err = np.abs(out[b] - ref)[inner]  # OpenCV samples at 1/32 px, grid_sample exactly
+        assert np.median(err) < 1e-3 and err.max() < 0.02, (np.median(err), err.max())
+        assert (out[b][~v] == 0).all()
+    z = rng.uniform(1, 9, (2, H, W)).astype(np.float32)
+    lab = rng.integers(0, 7, (2, H, W)).astype(np.int64)
+    zt = bt.warp_depth(torch.from_numpy(z)).numpy()
+    lt = bt.warp_segmentation(torch.from_numpy(lab), fill=255).numpy()
+    for b, T in enumerate(Ts):
+        ref = T.warp_depth(z[b])
+        same = np.isclose(zt[b], ref, rtol=1e-6, atol=0)  # nearest picks may differ exactly on pixel edges
+        assert same.mean() > 0.995
+        assert (lt[b] == T.warp_segmentation(lab[b], fill=255)).mean() > 0.995
+
+
+def test_batch_needs_one_size():
+    with pytest.raises(ValueError, match="same source and destination sizes"):
+        BatchedModelTransform([model_rotation(KB, yaw=5), model_rotation(KB, yaw=25)])
+    with pytest.raises(TypeError):
+        BatchedModelTransform([])
