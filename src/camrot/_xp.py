@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import sys
 from types import ModuleType
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -57,15 +57,23 @@ def homogeneous(uv: Any) -> Any:
     return cat([uv, ones_col(uv)], axis=-1)
 
 
+#: An optional fast kernel ``fn(x (N, 3) float, M (3, 3)) -> x @ M.T`` for many numpy points and one
+#: matrix, installed by a CPU backend (:mod:`camrot.backends.opencv`); the geometry itself needs none.
+_points_kernel: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+
+
+def set_points_kernel(fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None) -> None:
+    """Install (or remove, with None) the fast (N, 3) x (3, 3) kernel :func:`matvec` uses for >= 256 points."""
+    global _points_kernel
+    _points_kernel = fn
+
+
 def matvec(M: Any, x: Any) -> Any:
     """Apply (..., 3, 3) matrices to (..., N, 3) row vectors: x @ M^T."""
     if is_torch(x) or is_torch(M):
         return x @ mT(M)
-    if (M.ndim == 2 and x.ndim == 2 and x.shape[0] >= 256 and x.shape[1] == 3 and M.shape == (3, 3)
-            and x.dtype in (np.float32, np.float64)):
-        # many points, one matrix: OpenCV's transform is ~5x faster than BLAS with k = n = 3
-        import cv2
-
-        return cv2.transform(np.ascontiguousarray(x).reshape(-1, 1, 3), np.asarray(M, np.float64)).reshape(-1, 3)
+    if (_points_kernel is not None and M.ndim == 2 and x.ndim == 2 and x.shape[0] >= 256 and x.shape[1] == 3
+            and M.shape == (3, 3) and x.dtype in (np.float32, np.float64)):
+        return _points_kernel(x, M)
     # a contiguous M^T keeps numpy on its BLAS path (a transposed view is ~20x slower on 100k points)
     return x @ np.ascontiguousarray(mT(M))

@@ -18,9 +18,10 @@ from .geometry.camera import Camera, _as_matrix
 from .geometry.canvas import CanvasPolicy, Overflow, make_canvas
 from .geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners, cuboid_similarity
 from .geometry.dense import linear_parts, range_factor, update_depth, update_disparity, update_normals, update_points
-from .geometry.homography import apply_homography, homography
+from .geometry.homography import apply_homography, exact_flip, homography
 from .geometry.mirrors import FREE_AXIS, MirrorAxis, chirality_fix, corner_permutation, mirror_matrix, mirrored_camera
 from .geometry.rotations import camera_rotation, is_rotation
+from .geometry.sampling import Interpolation, check_interpolation, inside_canvas
 
 Chirality = Literal["safe", "naive"]
 
@@ -153,23 +154,11 @@ class CameraTransform:
         """Axes to np.flip if this transform is an exact pixel flip on an unchanged canvas."""
         if self.dst_size != (self.src.width, self.src.height):
             return None
-        H = self.H / self.H[2, 2]
-        if abs(H[0, 1]) > 1e-12 or abs(H[1, 0]) > 1e-12 or abs(H[2, 0]) > 1e-12 or abs(H[2, 1]) > 1e-12:
-            return None
-        W, Hh = self.src.width, self.src.height
-        axes = []
-        for ax, scale, off, n in ((1, H[0, 0], H[0, 2], W), (0, H[1, 1], H[1, 2], Hh)):
-            if abs(scale - 1) < 1e-12 and abs(off) < 1e-9:
-                continue
-            if abs(scale + 1) < 1e-12 and abs(off - (n - 1)) < 1e-9:
-                axes.append(ax)
-                continue
-            return None
-        return tuple(sorted(axes))
+        return exact_flip(self.H, self.src.width, self.src.height)
 
     def _warp(self, a: np.ndarray, interpolation: str, fill: Any) -> np.ndarray:
         if self._flip is not None:
-            cvb._flag(interpolation)
+            check_interpolation(interpolation)
             return np.ascontiguousarray(np.flip(a, self._flip)) if self._flip else a.copy()
         return cvb.warp(a, self.H, self.H_inv, self.dst_size, interpolation, fill)
 
@@ -177,7 +166,7 @@ class CameraTransform:
     def _band(self) -> tuple[np.ndarray, np.ndarray] | None:
         return cvb.edge_band(self.H, self.H_inv, (self.src.width, self.src.height), self.dst_size)
 
-    def warp_image(self, img: np.ndarray, interpolation: cvb.Interpolation = "bilinear",
+    def warp_image(self, img: np.ndarray, interpolation: Interpolation = "bilinear",
                    fill: Any = 0, exact_border: bool = False) -> np.ndarray:
         """Image or feature map (H, W[, C]) -> (H', W'[, C]), same dtype, any channel count.
 
@@ -245,7 +234,7 @@ class CameraTransform:
         """NOCS map (H, W, 3): nearest; object coordinates do not change."""
         return self._warp(self._check_dense("nocs", nocs), "nearest", fill)
 
-    def warp_normals(self, normals: np.ndarray, interpolation: cvb.Interpolation = "nearest") -> np.ndarray:
+    def warp_normals(self, normals: np.ndarray, interpolation: Interpolation = "nearest") -> np.ndarray:
         """Camera-frame normals (H, W, 3): sample, then ``n' = R^-T n`` re-normalised (zero = invalid stays 0)."""
         n = self._check_dense("normals", normals, 3)
         out = self._warp(n, interpolation, 0)
@@ -348,9 +337,8 @@ class CameraTransform:
         out, w = apply_homography(self.H, p)
         front = w > 0
         out[~front] = np.nan
-        W, Hh = self.dst_size
         with np.errstate(invalid="ignore"):
-            inside = (out[:, 0] >= -0.5) & (out[:, 0] <= W - 0.5) & (out[:, 1] >= -0.5) & (out[:, 1] <= Hh - 0.5)
+            inside = inside_canvas(out, *self.dst_size)
         m = _padding(mask, len(p))
         return out, front & inside if m is None else front & inside & m
 

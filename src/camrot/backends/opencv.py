@@ -6,34 +6,49 @@ otherwise sample by wrap-around. float32 stays float32 throughout.
 """
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any
 
 import cv2
 import numpy as np
 
+from .. import _xp
 from ..geometry.dense import plane_parts, w_map
-from ..geometry.homography import apply_homography, w_plane
+from ..geometry.homography import apply_homography, may_fall_behind, w_plane
+from ..geometry.sampling import Interpolation, check_interpolation, inside_canvas
 
-Interpolation = Literal["nearest", "bilinear", "bicubic"]
+__all__ = ["Interpolation", "behind_mask", "clear_outside", "edge_band", "footprint_mask", "transform_points",
+           "update_by_w", "warp"]
+
 _FLAGS = {"nearest": cv2.INTER_NEAREST, "bilinear": cv2.INTER_LINEAR, "bicubic": cv2.INTER_CUBIC}
 _CV_DTYPES = (np.uint8, np.uint16, np.int16, np.float32, np.float64)
 
 
 def _flag(interpolation: str) -> int:
-    try:
-        return _FLAGS[interpolation]
-    except KeyError:
-        raise ValueError(f"interpolation must be one of {sorted(_FLAGS)}, got {interpolation!r}") from None
+    return _FLAGS[check_interpolation(interpolation)]
+
+
+def transform_points(x: np.ndarray, M: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``x @ M.T`` for many points x (N, 3) (float32 stays float32) and one (3, 3) M, with ``cv2.transform``.
+
+    About 15x faster than numpy's matmul with an inner size of 3. ``out``: an optional (N, 3)
+    array of x's dtype to write into. Installed as :func:`camrot._xp.matvec`'s kernel.
+    """
+    src = np.ascontiguousarray(x).reshape(-1, 1, 3)
+    M = np.asarray(M, np.float64)
+    if out is None:
+        return cv2.transform(src, M).reshape(-1, 3)
+    cv2.transform(src, M, dst=out.reshape(-1, 1, 3))
+    return out
+
+
+_xp.set_points_kernel(transform_points)
 
 
 def behind_mask(H_inv: np.ndarray, width: int, height: int) -> np.ndarray | None:
-    """Bool (height, width) of destination pixels whose source ray has w <= 0, or None if none do.
-
-    w is affine in (u', v'), so checking the four canvas corners decides whether any pixel can be behind.
+    """Bool (height, width) of destination pixels whose source ray has w <= 0, or None if none can
+    (:func:`camrot.geometry.homography.may_fall_behind`, decided from the four canvas corners).
     """
-    a, b, c = np.asarray(H_inv, dtype=np.float64)[2]
-    corners = [a * u + b * v + c for u in (-0.5, width - 0.5) for v in (-0.5, height - 0.5)]
-    if min(corners) > 0:
+    if not may_fall_behind(np.asarray(H_inv, dtype=np.float64), width, height):
         return None
     return w_map(H_inv, width, height, np.float64) <= 0
 
@@ -52,8 +67,7 @@ def _cv_warp(img: np.ndarray, H: np.ndarray, size: tuple[int, int], flag: int, f
 def _outside(H_inv: np.ndarray, src_size: tuple[int, int], uv: np.ndarray) -> np.ndarray:
     """Destination pixels (N, 2) whose source location is outside [-0.5, W-0.5) x [-0.5, H-0.5) or behind."""
     p, w = apply_homography(np.asarray(H_inv, dtype=np.float64), uv)
-    x, y = p[:, 0], p[:, 1]
-    return ~((w > 0) & (x >= -0.5) & (x < src_size[0] - 0.5) & (y >= -0.5) & (y < src_size[1] - 0.5))
+    return ~((w > 0) & inside_canvas(p, *src_size))
 
 
 def _crossings(q: np.ndarray, n: int, axis: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from .._xp import homogeneous, matvec, namespace
+from .._xp import homogeneous, like, matvec, namespace
 
 
 def _as_matrix(name: str, a: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -33,22 +33,64 @@ def fliplr_matrix(width: int) -> np.ndarray:
     return np.array([[-1.0, 0.0, width - 1.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
 
 
+def check_intrinsics(K: Any) -> Any:
+    """Check intrinsic matrices K (..., 3, 3) and return them normalised by ``K[..., 2, 2]``.
+
+    The one K check of every backend (conventions.md: frames and pixels): finite, K22 != 0,
+    upper-triangular (``|K10| <= 1e-9 |K11|``, ``|K20|, |K21| <= 1e-12`` after normalising),
+    fx, fy > 0, non-singular. numpy or torch (one host sync for a torch batch); a batch names
+    the first bad matrix. The lower entries are returned exactly 0.
+    """
+    xp = namespace(K)
+    finite = xp.isfinite(K).all(-1).all(-1)
+    k22 = K[..., 2:3, 2:3]
+    Kn = K / xp.where(k22 == 0, xp.ones_like(k22), k22)
+    fx, fy = Kn[..., 0, 0], Kn[..., 1, 1]
+    scale = xp.amax(xp.abs(K).reshape(K.shape[:-2] + (9,)), -1)
+    det = xp.abs(K[..., 0, 0] * K[..., 1, 1] * K[..., 2, 2])
+    one = xp.ones_like(scale)
+    checks = [("must be finite", finite),
+              ("is singular", (K[..., 2, 2] != 0) & (det >= 1e-12 * xp.maximum(one, scale) ** 3)),
+              ("must be upper-triangular", (xp.abs(Kn[..., 1, 0]) <= 1e-9 * xp.abs(fy))
+               & (xp.abs(Kn[..., 2, 0]) <= 1e-12) & (xp.abs(Kn[..., 2, 1]) <= 1e-12)),
+              ("must have fx > 0 and fy > 0", (fx > 0) & (fy > 0))]
+    for what, ok in checks:
+        if not bool(ok.all()):
+            if K.ndim == 2:
+                where, m = "K", K
+            else:
+                b = int(np.flatnonzero(~np.asarray(ok.cpu() if xp is not np else ok).reshape(-1))[0])
+                where, m = f"K[{b}]", K.reshape(-1, 3, 3)[b]
+            raise ValueError(f"{where} {what}: {m.tolist()}; expected [[fx, s, cx], [0, fy, cy], [0, 0, 1]] "
+                             "with finite entries and fx, fy > 0")
+    Kn = Kn.clone() if xp is not np else Kn.copy()
+    Kn[..., 1, 0] = 0.0
+    Kn[..., 2, 0] = 0.0
+    Kn[..., 2, 1] = 0.0
+    return Kn
+
+
 def validate_K(K: Any) -> np.ndarray:
-    """Check an intrinsic matrix and return it as float64 (3,3).
+    """Check an intrinsic matrix and return it as float64 (3,3) (see :func:`check_intrinsics`).
 
     Expects ``[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`` with finite entries and fx, fy > 0.
     A K with ``K[2,2] != 1`` is accepted if it is a scaled version of that form.
     """
-    K = _as_matrix("K", K, (3, 3)).copy()
-    if K[2, 2] == 0 or abs(np.linalg.det(K)) < 1e-12 * max(1.0, np.abs(K).max()) ** 3:
-        raise ValueError(f"K is singular: {K.tolist()}; expected [[fx, s, cx], [0, fy, cy], [0, 0, 1]]")
-    K = K / K[2, 2]
-    if abs(K[1, 0]) > 1e-9 * abs(K[1, 1]) or abs(K[2, 0]) > 1e-12 or abs(K[2, 1]) > 1e-12:
-        raise ValueError(f"K must be upper-triangular [[fx, s, cx], [0, fy, cy], [0, 0, 1]], got {K.tolist()}")
-    K[1, 0] = K[2, 0] = K[2, 1] = 0.0
-    if K[0, 0] <= 0 or K[1, 1] <= 0:
-        raise ValueError(f"K must have fx > 0 and fy > 0, got fx={K[0, 0]}, fy={K[1, 1]}")
-    return K
+    return check_intrinsics(_as_matrix("K", K, (3, 3)))
+
+
+def resize_matrix(sx: float, sy: float) -> np.ndarray:
+    """(3, 3) pixel map of an image resize by (sx, sy), pixel-centre convention: u' = (u + 0.5) sx - 0.5."""
+    return np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
+
+
+def resize_pixels(uv: Any, sx: float, sy: float) -> Any:
+    """Pixel locations (..., 2) after a resize by (sx, sy): ``(u + 0.5) sx - 0.5`` (as :func:`resize_matrix`).
+
+    numpy or torch; boxes [u0, v0, u1, v1] resize as their two corners ``boxes.reshape(..., 2, 2)``.
+    """
+    s = np.array([sx, sy])
+    return (uv + 0.5) * (s if not hasattr(uv, "device") else like(s, uv)) - 0.5
 
 
 def _check_size(width: Any, height: Any) -> tuple[int, int]:
@@ -184,9 +226,6 @@ class Camera:
         return self._K_inv
 
     # -- helpers ------------------------------------------------------------
-    def with_K(self, K: Any) -> "Camera":
-        return Camera(K, self.width, self.height)
-
     def resized(self, width: int, height: int) -> "Camera":
         """The camera after resizing the image to (width, height), pixel-centre convention.
 

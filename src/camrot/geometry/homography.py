@@ -6,7 +6,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from .._xp import homogeneous, matvec, namespace
+import numpy as np
+
+from .._xp import homogeneous, like, matvec, namespace
 
 
 def homography(K_src: Any, A: Any, K_dst: Any, K_src_inv: Any = None) -> Any:
@@ -43,3 +45,52 @@ def w_plane(H_inv: Any) -> Any:
     where ``w <= 0``, and a z-depth sampled along it scales as ``z' = z / w``.
     """
     return H_inv[..., 2, :]
+
+
+#: w (the source ray's z, see :func:`w_plane`) at or below which a ray counts as possibly behind
+#: the source camera: canvases whose corners stay above it never sample behind the camera.
+MIN_W = 1e-6
+
+
+def corner_w(H_inv: Any, width: int, height: int) -> Any:
+    """w of the four outer corners (-0.5, -0.5) ... (W-0.5, H-0.5) of a width x height canvas (..., 4).
+
+    w is affine in (u', v'), so its minimum over the canvas is the minimum over these corners.
+    """
+    xp = namespace(H_inv)
+    a, b, c = (w_plane(H_inv)[..., i:i + 1] for i in range(3))
+    u = np.array([-0.5, width - 0.5, width - 0.5, -0.5])
+    v = np.array([-0.5, -0.5, height - 0.5, height - 0.5])
+    if xp is not np:
+        u, v = like(u, a), like(v, a)
+    return a * u + b * v + c
+
+
+def may_fall_behind(H_inv: Any, width: int, height: int) -> bool:
+    """Whether any destination ray of the canvas can fall behind the source camera (w <= :data:`MIN_W`).
+
+    Decided from the four canvas corners (one host sync for a torch batch: True if any sample can).
+    """
+    return bool((corner_w(H_inv, width, height) <= MIN_W).any())
+
+
+_FLIP_TOL = np.array([[1e-12, 1e-12, 1e-9], [1e-12, 1e-12, 1e-9], [1e-12, 1e-12, 1e-12]])
+
+
+def exact_flip(H: Any, width: int, height: int) -> tuple[int, ...] | None:
+    """Axes to flip (0: rows, 1: columns of an (H, W) image) if the (3, 3) homography ``H``, normalised
+    by ``H[2, 2]``, is an exact pixel identity (``()``) or flip of a width x height canvas onto itself; else None.
+
+    The fast path every backend takes instead of resampling (a copy is bit-exact).
+    """
+    Hn = np.asarray(H, dtype=np.float64)
+    Hn = Hn / Hn[2, 2]
+    for axes in ((), (1,), (0,), (0, 1)):
+        F = np.eye(3)
+        if 1 in axes:
+            F[0, 0], F[0, 2] = -1.0, width - 1.0
+        if 0 in axes:
+            F[1, 1], F[1, 2] = -1.0, height - 1.0
+        if np.all(np.abs(Hn - F) <= _FLIP_TOL):
+            return axes
+    return None

@@ -1,0 +1,26 @@
+"""Sampling conventions shared by every warp backend (conventions.md: frames and pixels).
+
+Pixel (i, j) covers the half-open square ``[j - 0.5, j + 0.5) x [i - 0.5, i + 0.5)`` around its
+centre, so a W x H canvas is the half-open area ``[-0.5, W - 0.5) x [-0.5, H - 0.5)``: every
+location inside it belongs to exactly one pixel (its nearest pixel exists).
+"""
+from __future__ import annotations
+
+from typing import Any, Literal
+
+Interpolation = Literal["nearest", "bilinear", "bicubic"]
+INTERPOLATIONS: tuple[str, ...] = ("nearest", "bilinear", "bicubic")
+
+
+def check_interpolation(interpolation: Any) -> str:
+    """``interpolation`` if it is one of :data:`INTERPOLATIONS`, else ValueError naming it."""
+    if not isinstance(interpolation, str) or interpolation not in INTERPOLATIONS:
+        raise ValueError(f"interpolation must be one of {list(INTERPOLATIONS)}, got {interpolation!r}")
+    return interpolation
+
+
+def inside_canvas(uv: Any, width: int, height: int) -> Any:
+    """Bool (...): pixel locations (..., 2) inside a width x height canvas, ``-0.5 <= u < W - 0.5``
+    and ``-0.5 <= v < H - 0.5`` (the one comparison convention; NaN is outside). numpy or torch."""
+    u, v = uv[..., 0], uv[..., 1]
+    return (u >= -0.5) & (u < width - 0.5) & (v >= -0.5) & (v < height - 0.5)
