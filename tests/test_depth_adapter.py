@@ -208,6 +208,45 @@ def test_registration_is_optional():
     reg = Registry()
     assert register(reg) == ["Registry"]
     assert reg.get("CamRot3D") is CamRot3D and "Rot2D" in reg.d
+    assert register(reg) == ["Registry"]                  # idempotent
+
+    # errors surface: a name taken by another class, a registry that refuses
+    taken = Registry()
+    taken.d["CamRot3D"] = object
+    with pytest.raises(ValueError, match="CamRot3D"):
+        register(taken)
+
+    class Broken(Registry):
+        def register_module(self, name=None, module=None):
+            raise KeyError(f"{name} is frozen")
+
+    with pytest.raises(KeyError, match="frozen"):
+        register(Broken())
+
+
+def test_import_registers_nothing():
+    """Registration is an explicit call (or an import of depth_registry), never a side effect of the adapter."""
+    import subprocess
+    import sys
+    code = ("import sys, camrot.adapters.depth as d\n"
+            "assert not hasattr(d, 'REGISTERED') and not hasattr(d, 'EXPORTED')\n"
+            "assert 'camrot.adapters.depth_registry' not in sys.modules\n"
+            "from camrot.adapters import depth_registry\n"
+            "assert depth_registry.REGISTERED == d.register()\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_docs_example_runs(tmp_path, monkeypatch):
+    """The framework-free example in docs/depth.md runs as written, on the bundled NYU frame."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "depth.md").read_text()
+    code = re.findall(r"```python\n(.*?)```", text, re.S)[1]
+    assert "custom_imports" not in code
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "depth.md", "exec"), {})
 
 
 @pytest.mark.skipif(importlib.util.find_spec("mmcv") is None, reason="mmcv not installed in this env")
@@ -215,7 +254,8 @@ def test_mmcv_pipeline(nyu_frames, camrot_data):
     """A real mmcv 2.x pipeline: config dicts built through the registry, mmcv's own Compose,
     LoadImageFromFile and ImageToTensor around camrot's crop / 3DRot / random crop."""
     mt = pytest.importorskip("mmcv.transforms")
-    assert register()                                    # registered somewhere importable
+    from camrot.adapters import depth_registry           # what custom_imports does
+    assert depth_registry.REGISTERED and register() == depth_registry.REGISTERED
     f = nyu_frames[0]
     pipe = mt.Compose([
         dict(type="LoadImageFromFile"),                  # BGR uint8 from disk, mmcv's loader

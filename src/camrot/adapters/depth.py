@@ -20,22 +20,22 @@ correct camera in ``results["camrot_K"]``; :class:`CropWithIntrinsics` /
 
 Recipe (docs/depth.md): insert after ``NYUCrop`` and before ``RandomFlip`` / ``RandomCrop`` /
 ``ColorAug``, with the paper's p = 0.7 and the "2-2-5" schedule (``preset="nyu_bts"``).
-The classes register in mmseg's / mmcv's / the toolbox's registry when one is importable.
+:func:`register` adds the classes to mmseg's / mmcv's / the toolbox's registries (importing
+``camrot.adapters.depth_registry``, e.g. through ``custom_imports``, calls it).
 """
 from __future__ import annotations
 
 import importlib
 import importlib.util
-import logging
 from typing import Any, Sequence
 
 import numpy as np
 
 from ..geometry.camera import Camera
+from ..io.intrinsics import intrinsics_matrix
 from ..io.nyu import NYU_CAM_IN
 from ..policy import RandomCameraRotation, preset as make_preset
 
-log = logging.getLogger(__name__)
 
 #: The toolbox's NYUCrop as (x0, y0, width, height): img[45:472, 43:608].
 NYU_CROP = (43, 45, 565, 427)
@@ -53,16 +53,12 @@ def fix_cam_intrinsic(cam_intrinsic: Any) -> np.ndarray:
     a 3x4 projection ``K [I | t]`` (KITTI P2; its K part), or ``[fx, fy, cx, cy]``.
     """
     a = np.asarray(cam_intrinsic, dtype=np.float64)
-    if a.shape == (4,):
-        fx, fy, cx, cy = a
-        return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
-    if a.shape == (3, 4):
-        a = a[:, :3]
-    if a.shape != (3, 3):
-        raise ValueError(f"cam_intrinsic must be 3x3, 3x4 or [fx, fy, cx, cy], got shape {a.shape}")
-    if a[1, 1] == 0 and a[1, 0] > 0 and a[0, 1] == 0:       # the toolbox's NYU layout
-        return np.array([[a[0, 0], 0.0, a[0, 2]], [0.0, a[1, 0], a[1, 2]], [0.0, 0.0, 1.0]])
-    return Camera(a, 1, 1).K.copy()                           # validates (upper-triangular, f > 0)
+    if a.shape == (3, 3) and a[1, 1] == 0 and a[1, 0] > 0 and a[0, 1] == 0:       # the toolbox's NYU layout
+        a = np.array([[a[0, 0], 0.0, a[0, 2]], [0.0, a[1, 0], a[1, 2]], [0.0, 0.0, 1.0]])
+    try:
+        return intrinsics_matrix(a)
+    except ValueError as e:
+        raise ValueError(f"cam_intrinsic: {e}") from None
 
 
 def camera_after_crops(K: Any, width: int, height: int, crops: Sequence[Sequence[int]] = ()) -> Camera:
@@ -251,7 +247,6 @@ def _crop(results: dict, cam: Camera, x0: int, y0: int, w: int, h: int) -> dict:
 _REGISTRIES = (("mmengine.registry", "TRANSFORMS"), ("mmcv.transforms", "TRANSFORMS"),
                ("mmseg.registry", "TRANSFORMS"), ("mmseg.datasets.builder", "PIPELINES"),
                ("depth.datasets.builder", "PIPELINES"))
-EXPORTED = ("CamRot3D", "CropWithIntrinsics", "RandomCropWithIntrinsics", "Rot2D")
 
 
 def register(registry: Any = None) -> list[str]:
@@ -259,7 +254,8 @@ def register(registry: Any = None) -> list[str]:
     importable one of mmengine / mmcv 2.x / mmseg 1.x / mmseg 0.x / the toolbox's ``depth`` package
     (mmengine's root TRANSFORMS is searched by every child registry, e.g. mmdet3d's).
 
-    Returns the registries used ("module.NAME"). Never raises for a missing framework.
+    Returns the registries used ("module.NAME"). A framework that is not installed is skipped; any
+    other error (a broken install, a name taken by another class) is raised.
     """
     from ..baselines import Rot2D
 
@@ -270,26 +266,26 @@ def register(registry: Any = None) -> list[str]:
         targets.append((type(registry).__name__, registry))
     else:
         for mod_name, attr in _REGISTRIES:
-            top = mod_name.split(".")[0]
-            try:
-                if importlib.util.find_spec(top) is None:
-                    continue
-                mod = importlib.import_module(mod_name)
-                reg = getattr(mod, attr)
-                if all(reg is not r for _, r in targets):
-                    targets.append((f"{mod_name}.{attr}", reg))
-            except Exception as e:  # a broken or unrelated install must not break camrot
-                log.debug("camrot: not registering in %s: %s", mod_name, e)
+            if not _importable(mod_name):
+                continue
+            reg = getattr(importlib.import_module(mod_name), attr)
+            if all(reg is not r for _, r in targets):
+                targets.append((f"{mod_name}.{attr}", reg))
     used = []
     for name, reg in targets:
         for cls_name, cls in classes.items():
-            try:
-                if getattr(reg, "get", lambda _n: None)(cls_name) is None:
-                    reg.register_module(name=cls_name, module=cls)
-            except Exception as e:
-                log.debug("camrot: could not register %s in %s: %s", cls_name, name, e)
+            have = getattr(reg, "get", lambda _n: None)(cls_name)
+            if have is None:
+                reg.register_module(name=cls_name, module=cls)
+            elif have is not cls:
+                raise ValueError(f"{name} already holds another {cls_name!r} ({have!r})")
         used.append(name)
     return used
 
 
-REGISTERED = register()
+def _importable(mod_name: str) -> bool:
+    """Whether module ``mod_name`` exists (its parent packages are imported to find out)."""
+    try:
+        return importlib.util.find_spec(mod_name) is not None
+    except ModuleNotFoundError:  # a parent package is missing
+        return False
