@@ -23,11 +23,6 @@ def _as_matrix(name: str, a: Any, shape: tuple[int, ...]) -> np.ndarray:
     return m
 
 
-def resize_matrix(sx: float, sy: float) -> np.ndarray:
-    """(3, 3) pixel map of an image resize by (sx, sy) about pixel centres: u' = (u + 0.5) sx - 0.5."""
-    return np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
-
-
 def fliplr_matrix(width: int) -> np.ndarray:
     """(3, 3) pixel map of ``np.fliplr`` on an image ``width`` pixels wide: u' = W-1-u."""
     return np.array([[-1.0, 0.0, width - 1.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
