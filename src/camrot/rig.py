@@ -83,6 +83,14 @@ class RigCamera:
         object.__setattr__(self, "camera", camera)
         object.__setattr__(self, "extrinsics", ext)
 
+    @classmethod
+    def _trusted(cls, name: str, camera: Camera, extrinsics: dict[str, np.ndarray]) -> "RigCamera":
+        """Without checks: for extrinsics that are already validated (or turned from validated ones)."""
+        self = object.__new__(cls)
+        for k, v in (("name", name), ("camera", camera), ("extrinsics", extrinsics)):
+            object.__setattr__(self, k, v)
+        return self
+
     @property
     def lidar2img(self) -> np.ndarray:
         """(4, 4) ``K4 @ lidar2cam``."""
@@ -124,8 +132,12 @@ class Rig:
         self._by_name = {c.name: c for c in cams}
 
     @classmethod
-    def from_sample(cls, sample: Mapping[str, Any]) -> "Rig":
-        """The rig of a framework-neutral rig sample (see the module docstring)."""
+    def from_sample(cls, sample: Mapping[str, Any], like: "Rig | None" = None) -> "Rig":
+        """The rig of a framework-neutral rig sample (see the module docstring).
+
+        ``like``: a rig already built from (nearly) this sample; cameras and extrinsics equal to
+        its own are reused without checking them again.
+        """
         cams = _cameras_of(sample)
         out = []
         for name, d in cams.items():
@@ -138,11 +150,16 @@ class Rig:
             img = d["image"]
             if not isinstance(img, np.ndarray) or img.ndim not in (2, 3):
                 raise TypeError(f"camera {name!r}: 'image' must be a numpy array (H, W[, C])")
+            ext = {k: v for k, v in d.items() if extrinsic_direction(k) is not None}
+            old = like._by_name.get(name) if like is not None else None
+            if old is not None and _same_camera(old, d["K"], img) and set(ext) == set(old.extrinsics) and all(
+                    _equal(ext[k], old.extrinsics[k]) for k in ext):
+                out.append(old)
+                continue
             try:
                 cam = Camera(np.asarray(d["K"], dtype=np.float64)[:3, :3], img.shape[1], img.shape[0])
             except (TypeError, ValueError) as e:
                 raise ValueError(f"camera {name!r}: key 'K': {e}") from None
-            ext = {k: v for k, v in d.items() if extrinsic_direction(k) is not None}
             out.append(RigCamera(name, cam, ext))
         return cls(out)
 
@@ -166,6 +183,16 @@ class Rig:
 
     def __repr__(self) -> str:
         return f"Rig({list(self._by_name)})"
+
+
+def _equal(a: Any, b: np.ndarray) -> bool:
+    return isinstance(a, np.ndarray) and a.shape == b.shape and bool(np.array_equal(a, b))
+
+
+def _same_camera(c: RigCamera, K: Any, img: np.ndarray) -> bool:
+    K = np.asarray(K)
+    return (img.shape[1], img.shape[0]) == c.camera.size and K.shape[-2:] == (3, 3) and bool(
+        np.array_equal(K, c.camera.K))
 
 
 def _cameras_of(sample: Mapping[str, Any]) -> Mapping[str, Any]:
@@ -209,9 +236,9 @@ class RigTransform:
             Ts[c.name] = T
         self.src = rig
         self.transforms: Mapping[str, CameraTransform] = Ts
-        self.dst = Rig([RigCamera(c.name, Ts[c.name].dst,
-                                  {k: turn_extrinsic(k, Ts[c.name].R, E) for k, E in c.extrinsics.items()})
-                        for c in rig])
+        self.dst = Rig([c if Ts[c.name].is_identity else RigCamera._trusted(
+            c.name, Ts[c.name].dst, {k: _read_only(turn_extrinsic(k, Ts[c.name].R, E)) for k, E in c.extrinsics.items()})
+            for c in rig])
 
     def __getitem__(self, name: str) -> CameraTransform:
         try:
@@ -236,20 +263,21 @@ class RigTransform:
 
     # -- the sample ---------------------------------------------------------------------------
     def apply(self, sample: Mapping[str, Any], box_mode: BoxMode = "keep_yaw", error_tol: float = 1e-6,
-              depth_from_points: bool = False, **options: Any) -> dict:
+              depth_from_points: bool = False, valid_mask: bool = True, **options: Any) -> dict:
         """Apply to a framework-neutral rig sample (module docstring); returns a new dict.
 
         Per camera: ``image`` and every key of the single-camera targets table, ``K``, every
         extrinsic, ``lidar2img`` (``K'4 @ lidar2cam'``), ``instances`` (see :func:`camera_labels`),
-        plus ``valid_mask`` and ``transform``; with ``depth_from_points`` also ``lidar_depth``, the
-        sparse depth map of ``sample['points']`` under the new ``lidar2img``. A camera whose
+        plus ``valid_mask`` (``valid_mask=False`` leaves it to ``out['cameras'][name]['transform'].valid_mask()``,
+        about a quarter of the cost of a 1600x900 warp) and ``transform``; with ``depth_from_points``
+        also ``lidar_depth``, the sparse depth map of ``sample['points']`` under the new ``lidar2img``. A camera whose
         transform is the identity is copied exactly. Sample-level keys pass through unchanged.
         The input is never mutated.
         """
         cams = _cameras_of(sample)
         if set(cams) != set(self.names):
             raise ValueError(f"the sample's cameras {sorted(cams)} are not the rig's {sorted(self.names)}")
-        src = Rig.from_sample(sample)
+        src = Rig.from_sample(sample, like=self.src)
         boxes = sample.get("boxes_3d")
         objects = sample.get("objects") or {}
         points = sample.get("points")
@@ -263,7 +291,7 @@ class RigTransform:
                 raise ValueError(f"camera {name!r}: key 'K' / 'image' do not match the rig transform's camera "
                                  f"({c.camera} vs {T.src})")
             out_cams[name] = _apply_camera(name, T, cams[name], c, boxes, objects, box_mode, error_tol,
-                                           points if depth_from_points else None, options)
+                                           points if depth_from_points else None, valid_mask, options)
         out["cameras"] = out_cams
         out["rig_transform"] = self
         return out
@@ -279,7 +307,7 @@ def _copy(v: Any) -> Any:
 
 def _apply_camera(name: str, T: CameraTransform, d: Mapping[str, Any], c: RigCamera, boxes: Any,
                   objects: Mapping[str, Any], box_mode: BoxMode, error_tol: float, points: Any,
-                  options: Mapping[str, Any]) -> dict:
+                  valid_mask: bool, options: Mapping[str, Any]) -> dict:
     if T.is_identity:
         out = {k: _copy(v) for k, v in d.items()}
         out["valid_mask"], out["transform"] = T.valid_mask(), T
@@ -287,9 +315,12 @@ def _apply_camera(name: str, T: CameraTransform, d: Mapping[str, Any], c: RigCam
         plain = {k: v for k, v in d.items() if k not in _RIG_KEYS and extrinsic_direction(k) is None
                  and k not in _PROJECTIONS and k != "cam2img"}
         try:
-            out = apply_targets(T, plain, **options)
+            out = apply_targets(_NoMask(T) if not valid_mask else T, plain, **options)
         except (TypeError, ValueError) as e:
             raise type(e)(f"camera {name!r}: {e}") from None
+        if not valid_mask:
+            out.pop("valid_mask", None)
+            out["transform"] = T
         for k in d:
             if k not in out:
                 out[k] = d[k]
@@ -312,6 +343,19 @@ def _apply_camera(name: str, T: CameraTransform, d: Mapping[str, Any], c: RigCam
         P = projection_matrix(T.dst.K, turn_extrinsic("lidar2cam", T.R, c.extrinsics["lidar2cam"]))
         out["lidar_depth"] = depth_map_from_points(P, points, T.dst.width, T.dst.height)
     return out
+
+
+class _NoMask:
+    """A CameraTransform whose valid_mask() is skipped (targets.apply always asks for it)."""
+
+    def __init__(self, T: CameraTransform) -> None:
+        self._T = T
+
+    def __getattr__(self, k: str) -> Any:
+        return getattr(self._T, k)
+
+    def valid_mask(self) -> None:
+        return None
 
 
 def _check_projection(cam: str, key: str, P: Any) -> np.ndarray:
@@ -388,6 +432,7 @@ def camera_labels(T: CameraTransform, instances: Mapping[str, Any], boxes: Any =
             idx = idx.copy()
             idx[idx < 0] = np.where(dist[np.arange(len(j)), j] < MATCH_TOL, j, -1)
         new = np.setdiff1d(np.arange(len(cL)), idx)
+        new = new[cL[new] @ T.R[2] > 0]  # the rule needs the centre in front of the new camera
         # the label the dataset would give it in the old camera (its yaw-only fit), then the turn
         ry0, c0n, s0n, _ = yaw_only_fit_camera(RL[new], cL[new], sL[new], "keep_yaw")
         Rn, cn, sn = T.apply_cuboids(rot_y(ry0), c0n, s0n) if len(new) else (RL[:0], cL[:0], sL[:0])
@@ -500,10 +545,12 @@ class RandomRigRotation:
         return RigTransform(rig, {c.name: self.policy.build(c.camera, prm[c.name]) for c in rig})
 
     def __call__(self, sample: Mapping[str, Any], key: int | None = None, rng: np.random.Generator | None = None,
-                 depth_from_points: bool = False) -> dict:
+                 depth_from_points: bool = False, valid_mask: bool = True) -> dict:
+        """Draw and apply (see :meth:`RigTransform.apply`); the drawn transform is ``out['rig_transform']``."""
         rig = Rig.from_sample(sample)
         T = self.sample_transform(rig, key, rng)
-        return T.apply(sample, box_mode=self.box_mode, error_tol=self.error_tol, depth_from_points=depth_from_points)
+        return T.apply(sample, box_mode=self.box_mode, error_tol=self.error_tol, depth_from_points=depth_from_points,
+                       valid_mask=valid_mask)
 
     def __repr__(self) -> str:
         p = self.policy
