@@ -236,9 +236,10 @@ class CameraModel:
         """Refuse coefficients whose projection folds back inside the image.
 
         ``fold_radius``: where the model's radial map stops increasing (None: never);
-        ``m_radius(fold_radius)`` is the model-coordinate radius it reaches there.
+        ``m_radius(fold_radius)`` is the model-coordinate radius it reaches there. A model built
+        with ``check_image=False`` skips this: its pixels beyond the fold are then invalid.
         """
-        if fold_radius is None:
+        if fold_radius is None or not getattr(self, "_check", True):
             return
         m = self._cam.K_inv @ np.c_[self._cam.corners(), np.ones(4)].T
         corner = float(np.hypot(m[0], m[1]).max())
@@ -294,8 +295,9 @@ class RadTan(CameraModel):
 
     ``m = distort((x, y) / z)`` with the radial factor ``(1 + k1 r^2 + k2 r^4 + k3 r^6) /
     (1 + k4 r^2 + k5 r^4 + k6 r^6)``, tangential p1, p2 and thin prism s1..s4. Valid: z > 0
-    and the undistorted radius below the first fold of the radial map ``r a(r^2)``
-    (coefficients whose fold lies inside the image are refused at construction).
+    and the undistorted radius below the first fold of the radial map ``r a(r^2)``. Coefficients
+    whose fold lies inside the image are refused at construction unless ``check_image=False``
+    (real calibrations sometimes fold just inside the corners: those pixels are then invalid).
     """
 
     kind = "radtan"
@@ -303,8 +305,10 @@ class RadTan(CameraModel):
 
     def __init__(self, K: Any, width: int, height: int, k1: float = 0.0, k2: float = 0.0, p1: float = 0.0,
                  p2: float = 0.0, k3: float = 0.0, k4: float = 0.0, k5: float = 0.0, k6: float = 0.0,
-                 s1: float = 0.0, s2: float = 0.0, s3: float = 0.0, s4: float = 0.0) -> None:
+                 s1: float = 0.0, s2: float = 0.0, s3: float = 0.0, s4: float = 0.0, *,
+                 check_image: bool = True) -> None:
         self._init_affine(K, width, height)
+        object.__setattr__(self, "_check", bool(check_image))
         vals = dict(k1=k1, k2=k2, p1=p1, p2=p2, k3=k3, k4=k4, k5=k5, k6=k6, s1=s1, s2=s2, s3=s3, s4=s4)
         for n, v in vals.items():
             object.__setattr__(self, n, _coeff(n, v))
@@ -313,14 +317,14 @@ class RadTan(CameraModel):
                                     lambda r: self._radial(np.array([r]))[0])
 
     @classmethod
-    def from_opencv(cls, K: Any, dist: Any, width: int, height: int) -> "RadTan":
+    def from_opencv(cls, K: Any, dist: Any, width: int, height: int, check_image: bool = True) -> "RadTan":
         """From ``cv2``'s camera matrix and distCoeffs (4, 5, 8, 12 or 14 numbers; tilt terms must be 0)."""
         d = np.asarray(dist, dtype=np.float64).ravel()
         if d.size not in (4, 5, 8, 12, 14):
             raise ValueError(f"distCoeffs must have 4, 5, 8, 12 or 14 entries, got {d.size}")
         if d.size == 14 and np.any(d[12:] != 0):
             raise ValueError(f"tilted-sensor terms tau_x, tau_y are not supported, got {d[12:].tolist()}")
-        return cls(K, width, height, **dict(zip(cls.param_names, d[:12].tolist())))
+        return cls(K, width, height, **dict(zip(cls.param_names, d[:12].tolist())), check_image=check_image)
 
     @property
     def dist_coeffs(self) -> np.ndarray:
@@ -444,8 +448,9 @@ class KannalaBrandt(_ThetaModel):
     param_names = ("k1", "k2", "k3", "k4")
 
     def __init__(self, K: Any, width: int, height: int, k1: float = 0.0, k2: float = 0.0, k3: float = 0.0,
-                 k4: float = 0.0) -> None:
+                 k4: float = 0.0, *, check_image: bool = True) -> None:
         self._init_affine(K, width, height)
+        object.__setattr__(self, "_check", bool(check_image))
         for n, v in dict(k1=k1, k2=k2, k3=k3, k4=k4).items():
             object.__setattr__(self, n, _coeff(n, v))
         self._post_init()
@@ -470,8 +475,9 @@ class RadialPoly(_ThetaModel):
     param_names = ("k1", "k2", "k3", "k4")
 
     def __init__(self, K: Any, width: int, height: int, k1: float = 1.0, k2: float = 0.0, k3: float = 0.0,
-                 k4: float = 0.0) -> None:
+                 k4: float = 0.0, *, check_image: bool = True) -> None:
         self._init_affine(K, width, height)
+        object.__setattr__(self, "_check", bool(check_image))
         for n, v in dict(k1=k1, k2=k2, k3=k3, k4=k4).items():
             object.__setattr__(self, n, _coeff(n, v))
         if self.k1 <= 0:
@@ -497,8 +503,9 @@ class Unified(CameraModel):
     param_names = ("xi", "k1", "k2", "p1", "p2")
 
     def __init__(self, K: Any, width: int, height: int, xi: float = 1.0, k1: float = 0.0, k2: float = 0.0,
-                 p1: float = 0.0, p2: float = 0.0) -> None:
+                 p1: float = 0.0, p2: float = 0.0, *, check_image: bool = True) -> None:
         self._init_affine(K, width, height)
+        object.__setattr__(self, "_check", bool(check_image))
         for n, v in dict(xi=xi, k1=k1, k2=k2, p1=p1, p2=p2).items():
             object.__setattr__(self, n, _coeff(n, v))
         if self.xi < 0:

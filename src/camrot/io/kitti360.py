@@ -1,0 +1,146 @@
+"""KITTI-360 camera calibration -> camera models (docs/camera_models.md).
+
+Two public files of KITTI-360's ``calibration/`` folder:
+
+- ``image_02.yaml`` / ``image_03.yaml``, the side fisheyes: OpenCV-YAML (``%YAML:1.0``) in
+  camodocal's layout, ``model_type: MEI`` with ``mirror_parameters: xi``,
+  ``distortion_parameters: k1 k2 p1 p2`` and ``projection_parameters: gamma1 gamma2 u0 v0``
+  -> :class:`~camrot.geometry.models.Unified`. camodocal's ``PINHOLE`` and ``KANNALA_BRANDT``
+  layouts are read too.
+- ``perspective.txt``, the front stereo pair: ``S_0i`` (size), ``K_0i``, ``D_0i`` (OpenCV's k1 k2 p1 p2
+  k3) of the raw images -> :class:`~camrot.geometry.models.RadTan`; ``S_rect_0i``, ``P_rect_0i``
+  of the rectified images -> :class:`~camrot.geometry.models.Pinhole`.
+
+KITTI-360's devkit (kitti360scripts ``CameraFisheye.cam2image``) projects with xi, k1, k2 and
+ignores p1, p2; :func:`read_fisheye_yaml` does the same by default so that labels projected by the
+devkit and by camrot coincide (``tangential=True`` keeps the calibrated p1, p2).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..geometry.camera import decompose_projection
+from ..geometry.models import CameraModel, KannalaBrandt, Pinhole, RadTan, Unified
+
+
+def parse_opencv_yaml(text: str) -> dict[str, Any]:
+    """The two-level ``key: value`` maps of an OpenCV-YAML calibration (``%YAML:1.0`` header optional).
+
+    Nested maps are indented; values are numbers where they parse as numbers, else strings.
+    (OpenCV's ``!!opencv-matrix`` nodes are not needed by these formats and are refused.)
+    """
+    out: dict[str, Any] = {}
+    section: dict[str, Any] | None = None
+    for n, raw in enumerate(text.splitlines(), 1):
+        line = raw.split("#", 1)[0].rstrip()
+        if not line.strip() or line.startswith("%") or line.strip() == "---":
+            continue
+        if ":" not in line:
+            raise ValueError(f"line {n}: expected 'key: value', got {raw!r}")
+        key, value = (s.strip() for s in line.split(":", 1))
+        if "!!opencv-matrix" in value:
+            raise ValueError(f"line {n}: matrix nodes are not supported ({key})")
+        indented = raw[:1].isspace()
+        if not value:
+            if indented:
+                raise ValueError(f"line {n}: maps nest one level only ({key})")
+            section = out[key] = {}
+            continue
+        v: Any = value.strip("\"'")
+        try:
+            v = float(v)
+        except ValueError:
+            pass
+        if indented:
+            if section is None:
+                raise ValueError(f"line {n}: indented {key!r} outside a map")
+            section[key] = v
+        else:
+            section = None
+            out[key] = v
+    return out
+
+
+def _get(d: dict, path: str, where: str) -> Any:
+    cur: Any = d
+    for p in path.split("."):
+        if not isinstance(cur, dict) or p not in cur:
+            raise KeyError(f"{where}: missing {path!r}")
+        cur = cur[p]
+    return cur
+
+
+def read_fisheye_yaml(path: str | Path, tangential: bool = False) -> CameraModel:
+    """A KITTI-360 ``image_0{2,3}.yaml`` (or any camodocal MEI / PINHOLE / KANNALA_BRANDT yaml) -> camera model.
+
+    MEI -> :class:`Unified` with K = [[gamma1, 0, u0], [0, gamma2, v0]]; p1, p2 are kept only with
+    ``tangential=True`` (see the module note). PINHOLE -> :class:`RadTan` (k1, k2, p1, p2).
+    KANNALA_BRANDT (camodocal's k2..k5, mu, mv) -> :class:`KannalaBrandt` (k1..k4, fx = mu, fy = mv).
+    """
+    p = Path(path)
+    d = parse_opencv_yaml(p.read_text())
+    where = str(p)
+    kind = str(d.get("model_type", "MEI")).upper()
+    w, h = int(_get(d, "image_width", where)), int(_get(d, "image_height", where))
+    if kind == "MEI":
+        g = lambda k: float(_get(d, k, where))  # noqa: E731
+        K = [[g("projection_parameters.gamma1"), 0.0, g("projection_parameters.u0")],
+             [0.0, g("projection_parameters.gamma2"), g("projection_parameters.v0")], [0.0, 0.0, 1.0]]
+        tan = dict(p1=g("distortion_parameters.p1"), p2=g("distortion_parameters.p2")) if tangential else {}
+        return Unified(K, w, h, xi=g("mirror_parameters.xi"), k1=g("distortion_parameters.k1"),
+                       k2=g("distortion_parameters.k2"), **tan)
+    if kind == "PINHOLE":
+        g = lambda k: float(_get(d, k, where))  # noqa: E731
+        K = [[g("projection_parameters.fx"), 0.0, g("projection_parameters.cx")],
+             [0.0, g("projection_parameters.fy"), g("projection_parameters.cy")], [0.0, 0.0, 1.0]]
+        return RadTan(K, w, h, **{k: g(f"distortion_parameters.{k}") for k in ("k1", "k2", "p1", "p2")})
+    if kind == "KANNALA_BRANDT":
+        g = lambda k: float(_get(d, "projection_parameters." + k, where))  # noqa: E731
+        K = [[g("mu"), 0.0, g("u0")], [0.0, g("mv"), g("v0")], [0.0, 0.0, 1.0]]
+        return KannalaBrandt(K, w, h, k1=g("k2"), k2=g("k3"), k3=g("k4"), k4=g("k5"))
+    raise ValueError(f"{where}: unsupported model_type {kind!r} (MEI, PINHOLE or KANNALA_BRANDT)")
+
+
+def read_perspective_txt(path: str | Path) -> dict[str, np.ndarray]:
+    """``perspective.txt`` as ``{name: values}`` (e.g. ``K_00`` -> 9 floats)."""
+    out = {}
+    for n, line in enumerate(Path(path).read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        if ":" not in line:
+            raise ValueError(f"{path}:{n}: expected 'NAME: values', got {line!r}")
+        key, vals = line.split(":", 1)
+        try:
+            out[key.strip()] = np.array(vals.split(), dtype=np.float64)
+        except ValueError:
+            out[key.strip()] = np.array([])  # e.g. calib_time: a date
+    return out
+
+
+def read_perspective(path: str | Path, cam_id: int = 0, rectified: bool = False,
+                     check_image: bool = False) -> CameraModel:
+    """Camera ``cam_id`` (0 or 1) of a KITTI-360 ``perspective.txt``.
+
+    Raw images (``rectified=False``): :class:`RadTan` from ``K_0i``, ``D_0i`` (k1, k2, p1, p2, k3)
+    and ``S_0i``. Rectified images: :class:`Pinhole` from ``P_rect_0i`` (its K; the stereo baseline
+    in P_rect_01's last column is a translation, not an intrinsic) and ``S_rect_0i``.
+    Strong barrel distortions of this kind can fold (the radial map stops increasing) just inside
+    the image corners, so by default the model is built with ``check_image=False``: corner pixels
+    beyond the fold are invalid, never guessed. ``check_image=True`` refuses such calibrations.
+    """
+    if cam_id not in (0, 1):
+        raise ValueError(f"KITTI-360 perspective cameras are 0 and 1, got cam_id={cam_id!r}")
+    d = read_perspective_txt(path)
+    sfx = f"_rect_{cam_id:02d}" if rectified else f"_{cam_id:02d}"
+    need = ("S", "P") if rectified else ("S", "K", "D")
+    for k in need:
+        if k + sfx not in d:
+            raise KeyError(f"{path}: missing {k + sfx}")
+    w, h = (int(round(v)) for v in d["S" + sfx])
+    if rectified:
+        K, _, _ = decompose_projection(d["P" + sfx].reshape(3, 4))
+        return Pinhole(K, w, h)
+    return RadTan.from_opencv(d["K" + sfx].reshape(3, 3), d["D" + sfx], w, h, check_image=check_image)
