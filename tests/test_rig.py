@@ -403,3 +403,25 @@ def test_camera_labels_without_lidar_boxes(sample):
     T = rig_rotation(rig, {"CAM_FRONT": (35.0, 0.0, 0.0)}, canvas="same")["CAM_FRONT"]
     lab = camera_labels(T, sample["cameras"]["CAM_FRONT"]["instances"])
     assert not lab["entered"].any() and 0 < len(lab["depth"]) < 47
+
+
+def test_velocity_follows_the_camera(sample, turned):
+    # nuScenes camera labels hold the camera-frame (vx, vz) of the LiDAR-frame ground velocity
+    T, out = turned
+    vl = sample["objects"]["velocity"]
+    checked = 0
+    for name in ANGLES:
+        b = out["cameras"][name]["instances"]
+        ok = np.isfinite(b["velocity"]).all(1) & np.isfinite(vl[b["lidar_index"]]).all(1)
+        v3 = np.c_[vl[b["lidar_index"]], np.zeros(len(b["lidar_index"]))] @ out["cameras"][name]["lidar2cam"][:3, :3].T
+        checked += ok.sum()
+        np.testing.assert_allclose(b["velocity"][ok], v3[ok][:, [0, 2]], atol=0.05)
+    assert checked > 20
+
+
+def test_outputs_pickle(turned):
+    import pickle
+    _, out = turned
+    back = pickle.loads(pickle.dumps(out))
+    np.testing.assert_array_equal(back["cameras"]["CAM_FRONT"]["lidar2cam"], out["cameras"]["CAM_FRONT"]["lidar2cam"])
+    assert back["rig_transform"].names == out["rig_transform"].names

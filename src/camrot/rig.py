@@ -32,9 +32,9 @@ from .geometry.canvas import CanvasPolicy, Overflow
 from .geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners
 from .geometry.dense import update_depth
 from .geometry.homography import apply_homography
-from .geometry.rig import (camera_boxes_to_cuboids, depth_map_from_points, extrinsic_direction, intrinsics4,
-                           is_rigid, lidar_boxes_to_cuboids, projection_matrix, rigid_error, transform_cuboids,
-                           transform_points, turn_extrinsic, turn_projection)
+from .geometry.rig import (camera_boxes_to_cuboids, camera_velocity, depth_map_from_points, extrinsic_direction,
+                           intrinsics4, is_rigid, lidar_boxes_to_cuboids, lidar_velocity_to_camera,
+                           projection_matrix, rigid_error, transform_cuboids, turn_extrinsic, turn_projection)
 from .geometry.rotations import is_rotation, rot_y
 from .geometry.yaw import BoxMode, yaw_only_fit_camera
 from .policy import AngleRange, RandomCameraRotation
@@ -388,7 +388,8 @@ def camera_labels(T: CameraTransform, instances: Mapping[str, Any], boxes: Any =
         instances: the old labels, per-object arrays: ``bbox_3d`` (n, 7) camera boxes ``x, y, z``
             (box centre), ``l, h, w``, ``ry`` (required); optional ``lidar_index`` (n,) (row in
             ``boxes``), ``bbox``, ``center_2d``, ``depth`` (recomputed) and any other per-object
-            arrays (``bbox_label``, ``velocity``...), kept with their object.
+            arrays (``bbox_label``...), kept with their object; ``velocity`` (n, 2) is read as the
+            camera-frame ground velocity (vx, vz) of nuScenes' camera labels and turned with the camera.
         boxes, lidar2cam: the sample's LiDAR boxes (M, >=7) (mmdet3d layout, box centre) and this
             camera's *old* ``lidar2cam``: objects that enter the view come from them.
         objects: per-object arrays (M, ...) of the LiDAR boxes, for the fields of entering objects.
@@ -445,7 +446,9 @@ def camera_labels(T: CameraTransform, instances: Mapping[str, Any], boxes: Any =
         for k, a in list(fields.items()):
             if k in ("bbox_3d", "lidar_index", "bbox", "center_2d", "depth"):
                 continue
-            if k in objects:
+            if k == "velocity" and k in objects:  # LiDAR (vx, vy) -> old camera (vx, vz); turned below
+                extra = lidar_velocity_to_camera(lidar2cam, np.asarray(objects[k])[new])
+            elif k in objects:
                 extra = np.asarray(objects[k])[new]
             else:
                 extra = np.full((len(new),) + a.shape[1:], -1 if np.issubdtype(a.dtype, np.integer) else np.nan,
@@ -464,6 +467,8 @@ def camera_labels(T: CameraTransform, instances: Mapping[str, Any], boxes: Any =
     uv = T.dst.project(c1)[0] if len(c1) else np.zeros((0, 2))
     ry = (ry + np.pi) % (2 * np.pi) - np.pi
     bbox_3d = np.concatenate([c_fit, s_fit, ry[:, None]], 1)
+    if "velocity" in fields:  # camera-frame ground velocity (vx, vz), nuScenes' camera labels
+        fields["velocity"] = camera_velocity(T.R, fields["velocity"])
     out = {k: a[keep] for k, a in fields.items() if k not in ("bbox_3d", "lidar_index", "bbox", "center_2d", "depth")}
     out.update(bbox_3d=bbox_3d[keep], R=R1[keep], center=c1[keep], size=s1[keep], bbox=bbox[keep],
                center_2d=uv[keep], depth=c1[keep, 2], corner_error=err[keep], lidar_index=idx[keep],

@@ -194,3 +194,21 @@ def matrix_to_quaternion(R: Any) -> np.ndarray:
         q[1 + k] = (R[k, i] + R[i, k]) / s
     q = np.asarray(q)
     return q if q[0] >= 0 else -q
+
+
+# -- velocities (nuScenes camera labels store the camera-frame (vx, vz) of a ground velocity) ------
+
+def camera_velocity(R: Any, v_xz: Any) -> np.ndarray:
+    """Camera-frame ground velocities (n, 2) = (vx, vz) after the point transform R:
+    ``(R [vx, 0, vz])[[0, 2]]`` (the vertical part is 0, as the nuScenes converter drops it)."""
+    v = np.asarray(v_xz, dtype=np.float64).reshape(-1, 2)
+    v3 = np.stack([v[:, 0], np.zeros(len(v)), v[:, 1]], 1) @ np.asarray(R, dtype=np.float64).T
+    return v3[:, [0, 2]]
+
+
+def lidar_velocity_to_camera(sensor2cam: Any, v_xy: Any) -> np.ndarray:
+    """LiDAR-frame ground velocities (n, 2) = (vx, vy) -> camera-frame (vx, vz):
+    ``(E_R [vx, vy, 0])[[0, 2]]`` with E_R the rotation of ``sensor2cam`` (4, 4)."""
+    v = np.asarray(v_xy, dtype=np.float64).reshape(-1, 2)
+    v3 = np.c_[v, np.zeros(len(v))] @ np.asarray(sensor2cam, dtype=np.float64)[:3, :3].T
+    return v3[:, [0, 2]]
