@@ -174,3 +174,51 @@ def test_bundled_sample_small() -> None:
     total = sum(p.stat().st_size for p in DATA.rglob("*") if p.is_file())
     assert total < 1.5 * 2**20
     assert (DATA / "LICENSES.md").read_text().count("|") > 10
+
+
+def test_demo_user_errors_are_clear(tmp_path: Path, camrot_data: Path, capsys) -> None:
+    """Every user error: a one-line message naming the option, rc 2, no traceback, nothing written."""
+    k = camrot_data / "kitti" / "training"
+    img, calib, label = (str(k / "image_2" / "000000.png"), str(k / "calib" / "000000.txt"),
+                         str(k / "label_2" / "000000.txt"))
+    nyu_depth = str(camrot_data / "nyu" / "depth" / "sync_depth_00000.png")
+    cases = [
+        (["--image", str(tmp_path / "nope.png"), "--K", "721,721,609,172"], "--image"),
+        (["--image", img, "--K", "721,721,609"], "--K"),
+        (["--image", img, "--K", "abc"], "--K"),
+        (["--image", img, "--K", "721,0,609,172"], "--K"),          # fy = 0: not a valid K
+        (["--image", img, "--calib", str(tmp_path / "nope.txt")], "--calib"),
+        (["--image", img, "--calib", img], "--calib"),               # a PNG where a calib file is expected
+        (["--image", img, "--calib", label], "--calib"),             # a label file: no P2
+        (["--image", img, "--K", "721,721,609,172", "--boxes", label], "--calib"),   # KITTI boxes need --calib
+        (["--image", img, "--K", "721,721,609,172", "--boxes", img], "--boxes"),
+        (["--image", img], "--K"),
+        (["--image", img, "--K", "721,721,609,172", "--depth", nyu_depth], "--depth"),
+        (["--image", str(k / "image_2"), "--K", "721,721,609,172"], "is a folder"),
+        (["--K", "1,2,3,4"], "--image"),
+        (["--frames", "-1"], "--frames"),
+        (["--max-canvas", "0"], "--max-canvas"),
+    ]
+    for extra, word in cases:
+        out = tmp_path / "out"
+        rc = main(["demo", *extra, "--out", str(out), "--frames", "0"] if "--frames" not in extra
+                  else ["demo", *extra, "--out", str(out)])
+        err = capsys.readouterr().err
+        assert rc == 2 and word in err and "Traceback" not in err, (extra, rc, err)
+        assert not out.exists(), extra
+    (tmp_path / "afile").write_text("x")
+    assert main(["demo", "--out", str(tmp_path / "afile"), "--frames", "0"]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+
+
+def test_intrinsics_parsing() -> None:
+    from camrot.io.intrinsics import intrinsics_matrix, parse_intrinsics
+
+    K = np.array([[721.5, 0, 609.6], [0, 721.5, 172.9], [0, 0, 1]])
+    assert np.array_equal(parse_intrinsics("721.5,721.5,609.6,172.9"), K)
+    assert np.array_equal(parse_intrinsics(" ".join(map(str, K.ravel()))), K)
+    P = np.hstack([K, [[44.9], [0.2], [0.003]]])
+    assert np.array_equal(intrinsics_matrix(P), K) and np.array_equal(intrinsics_matrix(P.ravel()), K)
+    for bad in ([1, 2, 3], np.eye(2), [[1, 0, 0], [1, 1, 0], [0, 0, 1]], [np.nan, 1, 1, 1]):
+        with pytest.raises(ValueError):
+            intrinsics_matrix(bad)

@@ -38,3 +38,29 @@ def test_library_is_quiet_by_default() -> None:
     r = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, PYTHONPATH=str(REPO / "src")),
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and r.stdout == "" and r.stderr == ""
+
+
+def test_verbose_after_the_subcommand(camrot_data: Path) -> None:
+    r = _run("check", str(camrot_data / "nyu"), "-v")
+    assert r.returncode == 0 and "INFO camrot.cli.check: checked rgb_00000" in r.stderr
+    r = _run("check", str(camrot_data / "nyu"), "-vv")
+    assert r.returncode == 0 and "INFO camrot.cli.check" in r.stderr
+
+
+def test_cli_docs_list_every_subcommand() -> None:
+    from camrot.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    names = sorted(sub.choices)
+    assert names == ["augment", "check", "demo", "eval"]
+    text = (REPO / "docs" / "cli.md").read_text()
+    for n in names:
+        assert f"camrot {n}" in text, n
+    assert "three subcommands" not in text
+
+
+def test_bad_arguments_return_2_without_traceback() -> None:
+    r = _run("check")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    r = _run("nosuchcommand")
+    assert r.returncode == 2 and "Traceback" not in r.stderr

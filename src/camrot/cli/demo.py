@@ -14,6 +14,7 @@ import argparse
 import json
 import logging
 import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,8 +28,10 @@ from ..geometry.cuboids import cuboid_corners, omni3d_extent
 from ..io import kitti
 from ..transform import CameraTransform, identity, rotation
 from .. import sample_data
-from ..io.datasets import NYUDataset, Omni3DSamples
+from ..io.datasets import NYUDataset, Omni3DSamples, read_json
+from ..io.intrinsics import parse_intrinsics
 from ..io.files import atomic_write
+from ._args import finite_float, nonnegative_int, positive_float
 from ..io.frames import read_rgb
 
 log = logging.getLogger("camrot.cli.demo")
@@ -64,61 +67,96 @@ def bundled_scenes() -> dict[str, Scene]:
     return {"kitti": k, "indoor": indoor, "nyu": nyu}
 
 
-def _read_K(spec: str) -> np.ndarray:
-    p = Path(spec)
-    if p.exists():
-        v = np.array(p.read_text().replace(",", " ").split(), float)
-    else:
-        v = np.array(spec.replace(",", " ").split(), float)
-    if v.size == 4:
-        fx, fy, cx, cy = v
-        return np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
-    if v.size == 9:
-        return v.reshape(3, 3)
-    raise ValueError(f"--K wants 'fx,fy,cx,cy', 9 numbers (3x3 row-major) or a file of them, got {spec!r}")
-
-
 def _read_boxes(path: Path, calib: dict | None, cam: Camera) -> np.ndarray:
     """Boxes file: a KITTI label_2 txt (needs --calib) or a JSON list of Omni3D-style annotations."""
     if path.suffix == ".txt":
         if calib is None:
-            raise ValueError("KITTI label boxes need --calib (its P2 places camera 2)")
+            raise ValueError("--boxes with a KITTI label .txt needs --calib (its P2 places camera 2)")
         objs = [o for o in kitti.read_labels(path) if o.type != "DontCare"]
         c = kitti.objects_to_cuboids(objs)
         _, R, t = kitti.camera2(calib, cam.width, cam.height)
         return cuboid_corners(R @ c["R"], c["center"] @ R.T + t, c["size"])
-    d = json.loads(path.read_text())
-    anns = d["annotations"] if isinstance(d, dict) else d
+    try:
+        d = read_json(path)
+    except ValueError as e:
+        raise ValueError(f"--boxes: {e}; expected a KITTI label .txt or an Omni3D-style JSON") from None
+    anns = d.get("annotations") if isinstance(d, dict) else d
+    if not isinstance(anns, list):
+        raise ValueError(f"--boxes {path}: expected a JSON list of annotations or a dict with 'annotations'")
     out = []
-    for a in anns:
-        if "bbox3D_cam" in a:
-            out.append(np.asarray(a["bbox3D_cam"], float))
-        else:
-            out.append(cuboid_corners(np.asarray(a["R_cam"], float)[None], np.asarray(a["center_cam"], float)[None],
-                                      omni3d_extent(np.asarray(a["dimensions"], float))[None])[0])
+    for i, a in enumerate(anns):
+        try:
+            if "bbox3D_cam" in a:
+                out.append(np.asarray(a["bbox3D_cam"], float).reshape(8, 3))
+            else:
+                out.append(cuboid_corners(np.asarray(a["R_cam"], float)[None],
+                                          np.asarray(a["center_cam"], float)[None],
+                                          omni3d_extent(np.asarray(a["dimensions"], float))[None])[0])
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"--boxes {path}: annotation {i} needs bbox3D_cam (8x3) or R_cam, center_cam and "
+                             f"dimensions ({type(e).__name__}: {e})") from None
     return np.array(out).reshape(-1, 8, 3)
 
 
+def check_user_args(args: argparse.Namespace) -> None:
+    """Refuse inconsistent or missing inputs before any work (ValueError / FileNotFoundError naming the option)."""
+    if not args.image:
+        for opt in ("K", "calib", "boxes", "depth"):
+            if getattr(args, opt):
+                raise ValueError(f"--{opt} describes your own image: pass --image too")
+        return
+    if not (args.K or args.calib):
+        raise ValueError("--image needs --K (fx,fy,cx,cy) or --calib (a KITTI calib file)")
+    if args.K and args.calib:
+        raise ValueError("pass either --K or --calib, not both")
+    for opt in ("image", "calib", "boxes", "depth"):
+        v = getattr(args, opt)
+        if v and not Path(v).is_file():
+            raise FileNotFoundError(f"--{opt} {v}: " + ("is a folder, not a file" if Path(v).is_dir()
+                                                         else "no such file"))
+    if args.boxes and Path(args.boxes).suffix == ".txt" and not args.calib:
+        raise ValueError("--boxes with a KITTI label .txt needs --calib (its P2 places camera 2)")
+    if args.K:
+        try:
+            parse_intrinsics(args.K)
+        except ValueError as e:
+            raise ValueError(f"--K {args.K}: {e}") from None
+
+
+def _read_depth(path: Path, depth_scale: float) -> np.ndarray:
+    if path.suffix == ".npy":
+        d = np.load(path)
+    else:
+        d = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if d is None:
+            raise ValueError(f"--depth {path}: not an image OpenCV can read")
+        d = d.astype(np.float32) / depth_scale
+    if d.ndim != 2 or not np.issubdtype(d.dtype, np.number):
+        raise ValueError(f"--depth {path}: expected a single-channel depth map, got {d.dtype} {d.shape}")
+    return d.astype(np.float32)
+
+
 def user_scene(args: argparse.Namespace) -> Scene:
+    check_user_args(args)
     img = read_rgb(args.image)
     h, w = img.shape[:2]
     calib = None
     if args.calib:
-        calib = kitti.read_calib(args.calib)
+        try:
+            calib = kitti.read_calib(args.calib)
+        except (UnicodeDecodeError, ValueError) as e:
+            raise ValueError(f"--calib {args.calib}: not a KITTI calib file ({type(e).__name__}: {e})") from None
+        if "P2" not in calib:
+            raise ValueError(f"--calib {args.calib}: no P2 (not a KITTI calib file?)")
         cam = kitti.camera2(calib, w, h)[0]
-    elif args.K:
-        cam = Camera(_read_K(args.K), w, h)
     else:
-        raise SystemExit("camrot demo: --image needs --K or --calib")
+        cam = Camera(parse_intrinsics(args.K), w, h)
     corners = _read_boxes(Path(args.boxes), calib, cam) if args.boxes else np.zeros((0, 8, 3))
     depth = None
     if args.depth:
-        p = Path(args.depth)
-        depth = (np.load(p) if p.suffix == ".npy" else cv2.imread(str(p), cv2.IMREAD_UNCHANGED)).astype(np.float32)
-        if p.suffix != ".npy":
-            depth /= args.depth_scale
+        depth = _read_depth(Path(args.depth), args.depth_scale)
         if depth.shape != (h, w):
-            raise SystemExit(f"camrot demo: depth {depth.shape} does not match the image ({h}, {w})")
+            raise ValueError(f"--depth: its size {depth.shape} does not match the image ({h}, {w})")
     return Scene(Path(args.image).name, img, cam, corners, depth=depth)
 
 
@@ -298,9 +336,16 @@ def _write_png(path: Path, rgb: np.ndarray) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
+    try:
+        if out.exists() and not out.is_dir():
+            raise ValueError(f"--out {out} is a file, not a folder")
+        check_user_args(args)
+        s = user_scene(args) if args.image else None
+    except (FileNotFoundError, ValueError, KeyError) as e:
+        print(f"camrot demo: {e}", file=sys.stderr)
+        return 2
     out.mkdir(parents=True, exist_ok=True)
-    if args.image:
-        s = user_scene(args)
+    if s is not None:
         scenes = {"user": s}
         grids = {"grid.png": s}
         depth_scene, sweep_scene, naive_scene = (s if s.depth is not None else None), s, s
@@ -358,15 +403,15 @@ def register(subparsers: Any) -> None:
     p.add_argument("--calib", help="a KITTI calib file (camera 2 from P2)")
     p.add_argument("--boxes", help="a KITTI label_2 .txt (with --calib) or an Omni3D JSON (R_cam, center_cam, dimensions)")
     p.add_argument("--depth", help="z-depth for --image: .png (uint16, / --depth-scale) or .npy (metres)")
-    p.add_argument("--depth-scale", type=float, default=1000.0, help="PNG depth units per metre (default 1000)")
-    p.add_argument("--yaw", type=float, default=20.0, help="yaw of the grid/sweep in degrees (default 20)")
-    p.add_argument("--pitch", type=float, default=15.0, help="pitch in degrees (default 15)")
-    p.add_argument("--roll", type=float, default=20.0, help="roll in degrees (default 20)")
-    p.add_argument("--naive-angles", type=float, nargs=3, default=(8.0, 4.0, 10.0), metavar=("YAW", "PITCH", "ROLL"),
+    p.add_argument("--depth-scale", type=positive_float, default=1000.0, help="PNG depth units per metre (default 1000)")
+    p.add_argument("--yaw", type=finite_float, default=20.0, help="yaw of the grid/sweep in degrees (default 20)")
+    p.add_argument("--pitch", type=finite_float, default=15.0, help="pitch in degrees (default 15)")
+    p.add_argument("--roll", type=finite_float, default=20.0, help="roll in degrees (default 20)")
+    p.add_argument("--naive-angles", type=finite_float, nargs=3, default=(8.0, 4.0, 10.0), metavar=("YAW", "PITCH", "ROLL"),
                    help="angles of the naive-vs-3DRot comparison (default 8 4 10)")
     p.add_argument("--canvas", choices=("expand", "same", "valid"), default="expand")
-    p.add_argument("--max-canvas", type=float, default=4.0, help="canvas bound (x source size), clamped (default 4)")
-    p.add_argument("--frames", type=int, default=48, help="sweep frames (0: no animation)")
-    p.add_argument("--fps", type=float, default=12.0)
+    p.add_argument("--max-canvas", type=positive_float, default=4.0, help="canvas bound (x source size), clamped (default 4)")
+    p.add_argument("--frames", type=nonnegative_int, default=48, help="sweep frames (0: no animation)")
+    p.add_argument("--fps", type=positive_float, default=12.0)
     p.add_argument("--no-mp4", action="store_true", help="skip the MP4 even if imageio-ffmpeg is installed")
     p.set_defaults(func=run)

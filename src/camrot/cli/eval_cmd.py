@@ -6,6 +6,8 @@ import json
 import sys
 from typing import Any
 
+from ._args import positive_int, writable_file
+
 
 def _omni3d(args: argparse.Namespace) -> int:
     from ..metrics.omni3d_eval import evaluate_omni3d, format_table
@@ -29,10 +31,10 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     o = sub.add_parser("omni3d", help="Omni3D-format GT JSON + predictions JSON list")
     o.add_argument("gt", help="Omni3D GT JSON (images, annotations[, categories])")
     o.add_argument("pred", help="predictions JSON: a list of dicts (image_id, category, score, 3D box)")
-    o.add_argument("--max-dets", type=int, default=100, help="detections per image and category (default 100)")
+    o.add_argument("--max-dets", type=positive_int, default=100, help="detections per image and category (default 100)")
     o.add_argument("--axes", choices=("omni3d", "omninocs"), default="omni3d",
                    help="object axis convention for GRAV/HEAD (omni3d: y gravity, x heading; omninocs: z up)")
-    o.add_argument("--json", help="also write the numbers to this JSON file")
+    o.add_argument("--json", type=writable_file, help="also write the numbers to this JSON file")
     o.set_defaults(func=_omni3d)
     return p
 
