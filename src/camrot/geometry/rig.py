@@ -18,22 +18,34 @@ from typing import Any, Literal
 
 import numpy as np
 
+from .._xp import mT, namespace
 from .rigid import rigid
 from .rotations import is_rotation, rot_y
 
 Direction = Literal["to_camera", "from_camera"]
 
 
-def rotation4(R: Any) -> np.ndarray:
-    """(4, 4) ``[[R, 0], [0, 1]]`` of a (3, 3) point transform."""
-    return rigid(np.asarray(R, dtype=np.float64), np.zeros(3))
+def _pad4(M: Any) -> Any:
+    """(..., 3, 3) -> (..., 4, 4) ``[[M, 0], [0, 1]]``; numpy (float64) or torch (same dtype / device)."""
+    xp = namespace(M)
+    if xp is np:
+        M = np.asarray(M, dtype=np.float64)
+        out = np.zeros(M.shape[:-2] + (4, 4))
+    else:
+        out = xp.zeros(M.shape[:-2] + (4, 4), dtype=M.dtype, device=M.device)
+    out[..., :3, :3] = M[..., :3, :3]
+    out[..., 3, 3] = 1.0
+    return out
 
 
-def intrinsics4(K: Any) -> np.ndarray:
-    """(4, 4) ``[[K, 0], [0, 1]]`` (mmdet3d's ``cam2img`` padding)."""
-    K4 = np.eye(4)
-    K4[:3, :3] = np.asarray(K, dtype=np.float64)[:3, :3]
-    return K4
+def rotation4(R: Any) -> Any:
+    """(..., 4, 4) ``[[R, 0], [0, 1]]`` of (..., 3, 3) point transforms (numpy or torch)."""
+    return _pad4(R)
+
+
+def intrinsics4(K: Any) -> Any:
+    """(..., 4, 4) ``[[K, 0], [0, 1]]`` (mmdet3d's ``cam2img`` padding; numpy or torch)."""
+    return _pad4(K)
 
 
 _TO_CAM = re.compile(r"^[a-z0-9_]+2(cam|camera)$")
@@ -51,14 +63,18 @@ def extrinsic_direction(key: str) -> Direction | None:
     return None
 
 
-def turn_to_camera(R: Any, E: Any) -> np.ndarray:
-    """A map into the turned camera's frame: ``R4 @ E`` (E (4, 4), e.g. lidar2cam)."""
-    return rotation4(R) @ np.asarray(E, dtype=np.float64)
+def _f64(E: Any) -> Any:
+    return np.asarray(E, dtype=np.float64) if namespace(E) is np else E
 
 
-def turn_from_camera(R: Any, E: Any) -> np.ndarray:
-    """A map out of the turned camera's frame: ``E @ R4^T`` (E (4, 4), e.g. cam2ego); R must be a rotation."""
-    return np.asarray(E, dtype=np.float64) @ rotation4(R).T
+def turn_to_camera(R: Any, E: Any) -> Any:
+    """A map into the turned camera's frame: ``R4 @ E`` (E (..., 4, 4), e.g. lidar2cam; numpy or torch)."""
+    return rotation4(R) @ _f64(E)
+
+
+def turn_from_camera(R: Any, E: Any) -> Any:
+    """A map out of the turned camera's frame: ``E @ R4^T`` (E (..., 4, 4), e.g. cam2ego); R must be a rotation."""
+    return _f64(E) @ mT(rotation4(R))
 
 
 def turn_extrinsic(key: str, R: Any, E: Any) -> np.ndarray:
@@ -102,9 +118,9 @@ def depth_map_from_points(P: Any, X: Any, width: int, height: int) -> np.ndarray
     return out.reshape(height, width)
 
 
-def projection_matrix(K: Any, sensor2cam: Any) -> np.ndarray:
-    """(4, 4) ``K4 @ sensor2cam``: sensor points -> homogeneous pixels (e.g. ``lidar2img``)."""
-    return intrinsics4(K) @ np.asarray(sensor2cam, dtype=np.float64)
+def projection_matrix(K: Any, sensor2cam: Any) -> Any:
+    """(..., 4, 4) ``K4 @ sensor2cam``: sensor points -> homogeneous pixels (e.g. ``lidar2img``)."""
+    return intrinsics4(K) @ _f64(sensor2cam)
 
 
 def rigid_error(E: Any) -> float:
