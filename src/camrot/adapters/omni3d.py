@@ -1,33 +1,10 @@
 """Omni3D / Cube R-CNN: a per-record camrot augmentation in the spirit of ``DatasetMapper3D``.
 
-:func:`transform_record` takes one record (an Omni3D image dict plus its ``annotations``, the
-shape of :meth:`camrot.io.omni3d.Omni3DDataset.records` and of Cube R-CNN's dataset dicts),
-its image and a :class:`camrot.CameraTransform`, and returns a new record in which every field
-agrees with the new image and K:
-
-- image: ``K``, ``width``, ``height`` (the new canvas); ``Rtilt`` (SUN RGB-D upright frame) if present.
-- per object: ``R_cam`` (and ``pose``) and ``center_cam`` by the core's cuboid rule (chirality-safe
-  mirror with Omni3D's free axis z = width); ``dimensions`` unchanged (scaled for similarities);
-  ``bbox3D_cam`` rebuilt from the new pose in Omni3D corner order; ``bbox2D_proj`` from the
-  near-plane-clipped projection; ``bbox2D_trunc`` that box clipped to the canvas; ``bbox2D_tight``
-  the warped annotated box (exact for a mirror, a loose bound under a rotation);
-  ``center_cam_proj`` = [u, v, z] and ``depth`` = z; ``behind_camera`` and ``truncation``
-  recomputed; ``bbox`` (+ ``bbox_mode``) and ``area`` follow the 2D field they were taken from.
-- Nothing is dropped. ``in_canvas`` is added to every object: False when its projection misses
-  the canvas (then ``bbox2D_trunc = [-1]*4``, ``truncation = 1`` and ``ignore = True`` if the record
-  carries Cube R-CNN's ``ignore``; a box that reaches behind the camera is ignored too). Pixel counts (``segmentation_pts``, ``lidar_pts``) are kept when
-  the canvas holds the whole source image, else set to -1 (unknown).
-
-Canvas bounds for clipping: Omni3D's own files clip boxes to [0, W] x [0, H]
-(``box_bounds="omni3d"``, the default, so an identity transform reproduces them); pass
-``box_bounds="pixel_centres"`` for camrot's [-0.5, W-0.5] convention (conventions.md: frames and pixels).
-
-Difference from Cube R-CNN's flip: Cube R-CNN mirrors the image, maps 2D targets by detectron2's
-``x' = W - x`` and mirrors the pose (``diag(1,-1,-1) R diag(-1,-1,1)``, the same pose as camrot's),
-but keeps K, i.e. keeps ``cx``. The 3D centre it trains on (the flipped 2D centre back-projected
-with the old K at the old depth) is then ``Z (W - 2 cx) / fx`` metres from the true mirrored
-centre (conventions.md: mirrors); zero only when cx = W/2. camrot moves the principal point with the image
-(cx' = W-1-cx, pixel centres). :func:`cubercnn_flip_error` simulates it on a record.
+:func:`transform_record` takes one record (an Omni3D image dict plus its ``annotations``, as
+:meth:`camrot.io.omni3d.Omni3DDataset.records` yields them), its image and a
+:class:`camrot.CameraTransform`, and returns a new record in which every field agrees with the new
+image and K; nothing is dropped, objects off the canvas are flagged (``in_canvas``). The rule of
+each field, the box bounds and the difference from Cube R-CNN's flip (it keeps cx): docs/omni3d.md.
 """
 from __future__ import annotations
 
