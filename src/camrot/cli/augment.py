@@ -2,26 +2,21 @@
 
 Every (sample, copy) is one unit with its own deterministic transform,
 ``policy.rng_for(key)`` with ``key = sample_index * 2**20 + copy``, so the output does not depend
-on the engine, the number of workers or the order they run in.
+on the engine, the number of workers or the order they run in. The rotation fires in every copy
+unless ``--p`` is given (offline, an unrotated copy only duplicates its source).
 
-- KITTI (``training/`` layout): ``image_2`` (warped PNG), ``calib`` (``P2 = K' [R | t]`` with the
-  decomposed R, t of the source P2), ``label_2`` (yaw-only, re-fitted; 2D boxes from the new
-  cuboid projection; DontCare boxes by the loose warped bound), ``velodyne``, ``ImageSets/train.txt``
-  and a ``label_3d/<stem>.json`` sidecar with the full rotations, the transform and the corner
-  error of each yaw-only re-fit. Stems: ``<copy:02d><index>`` (e.g. ``03000001``).
-  The labels live in a new rectified frame that turned with camera 2 about its optical centre.
-  ``--lidar camera`` (default): the LiDAR points are copied unchanged and ``Tr_velo_to_cam``
-  (and P0, P1, P3) absorb the rotation; ``--lidar rig`` (the paper's KITTI setting): the whole
-  rig turns, the points are rotated and only P2 changes.
+- KITTI (``training/`` layout): ``image_2`` (warped PNG), ``calib``, ``label_2``, ``velodyne``
+  (rewritten by :func:`camrot.adapters.kitti.transform_frame`; ``--lidar camera|rig``),
+  ``ImageSets/train.txt`` and a ``label_3d/<stem>.json`` sidecar with the full rotations, the
+  transform and the corner error of each yaw-only re-fit. Stems: ``<copy:02d><index>``.
 - Omni3D (JSON + images): images next to the source ones (``<name>_c<copy:02d><ext>``), records
   through :func:`camrot.adapters.omni3d.transform_record`; ids become ``id * 1000 + copy``;
   the JSON is written once every unit is done, in the source file's own layout.
 
-Resumable: each unit writes its files atomically (temp file, then rename) and a done-marker last;
-a rerun skips finished units (and refuses to mix runs made with different options). A unit that
-fails is reported and skipped. Engines: a local process pool (default) or Ray tasks
-(``--engine ray``, extra ``camrot[ray]``; every worker must see DATASET and DIR on a shared
-file system).
+The output holds only the augmented copies (docs/cli.md says how to merge them with the
+originals); DIR must lie outside the dataset. Units run through :mod:`camrot.cli.engine`
+(resumable, in-process / process pool / Ray); a failed unit makes the run exit 1, Ctrl-C exits 130
+and a rerun resumes.
 """
 from __future__ import annotations
 
