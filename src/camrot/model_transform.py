@@ -50,16 +50,39 @@ def set_map_cache_size(n: int) -> None:
 
 
 def clear_map_cache() -> None:
+    """Drop every cached ray map and destination ray grid."""
     _CACHE.clear()
+    _RAYS.clear()
+
+
+_RAYS: "OrderedDict[tuple, tuple[np.ndarray, np.ndarray]]" = OrderedDict()
+_RAYS_SIZE = 4
+
+
+def grid_rays(model: CameraModel) -> tuple[np.ndarray, np.ndarray]:
+    """``model.grid_rays()`` (read-only), cached on ``model.key``: every new rotation of the same
+    destination then costs one closed-form projection, not an iterative unprojection."""
+    hit = _RAYS.get(model.key)
+    if hit is not None:
+        _RAYS.move_to_end(model.key)
+        return hit
+    d, ok = model.grid_rays()
+    d.setflags(write=False)
+    ok.setflags(write=False)
+    _RAYS[model.key] = (d, ok)
+    while len(_RAYS) > _RAYS_SIZE:
+        _RAYS.popitem(last=False)
+    return d, ok
 
 
 def build_ray_map(src: CameraModel, dst: CameraModel, R: np.ndarray) -> rmb.RayMap:
     """The per-pixel map of an orthogonal point transform R (X_dst = R X_src) from ``src`` to ``dst``.
 
-    Each destination pixel centre is unprojected by ``dst``, rotated by ``R^T`` and projected by
-    ``src``. The map also carries ``w = z_src / z_dst`` of the two unit rays (the depth value rule).
+    Each destination pixel centre is unprojected by ``dst`` (cached per destination model: see
+    :func:`grid_rays`), rotated by ``R^T`` and projected by ``src``. The map also carries
+    ``w = z_src / z_dst`` of the two unit rays (the depth value rule).
     """
-    d, ok_d = dst.grid_rays()
+    d, ok_d = grid_rays(dst)
     s = d @ np.asarray(R, np.float64)  # R^T d for row vectors
     xy, ok_s = src.project(s)
     rm = rmb.RayMap(xy, ok_d & ok_s, src.size)
