@@ -336,6 +336,9 @@ def _write_png(path: Path, rgb: np.ndarray) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
+    if getattr(args, "rig", None):  # the multi-camera figure (camrot.cli.demo_rig)
+        from .demo_rig import run_rig
+        return run_rig(args, _write_png)
     try:
         if out.exists() and not out.is_dir():
             raise ValueError(f"--out {out} is a file, not a folder")
@@ -398,6 +401,8 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser("demo", help="render 3DRot on a bundled real frame (or yours): grids, GIF, naive vs 3DRot",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="camrot-demo", help="output folder (default ./camrot-demo)")
+    p.add_argument("--rig", metavar="DIR", help="a nuScenes sample (mmdet3d info .pkl + images + LiDAR) in DIR: "
+                   "write rig.png, its 6 views before and after per-camera 3DRot")
     p.add_argument("--image", help="your image (RGB); needs --K or --calib")
     p.add_argument("--K", help="intrinsics: 'fx,fy,cx,cy', 9 numbers row-major, or a file holding them")
     p.add_argument("--calib", help="a KITTI calib file (camera 2 from P2)")
