@@ -408,3 +408,23 @@ def test_bad_input_refused():
         T.apply_pixels(np.zeros((3, 3)))
     with pytest.raises(ValueError, match="samples"):
         T.boxes2d_from_cuboids(np.eye(3)[None], np.ones((1, 3)), np.ones((1, 3)), samples=1)
+
+
+def test_draw_model_cuboids_follows_the_projection():
+    from camrot.viz.models import draw_model_cuboids
+    m = MODELS["kannala_brandt"]
+    corners = cuboid_corners(camrot.geometry.rot_y(np.array([0.4])), np.array([[0.3, 0.2, 3.0]]), np.ones((1, 3)))
+    img = np.zeros((H, W, 3), np.uint8)
+    draw_model_cuboids(img, m, corners, colors=[(255, 0, 0)], thickness=1)
+    ys, xs = np.nonzero(img[..., 0])
+    t = np.linspace(0, 1, 2000)[:, None]
+    c = corners[0]
+    curve = np.concatenate([m.project(c[a] + (c[b] - c[a]) * t)[0] for a, b in EDGES])
+    d = np.min(np.hypot(xs[:, None] - curve[None, :, 0], ys[:, None] - curve[None, :, 1]), axis=1)
+    assert len(xs) > 100 and d.max() < 1.5
+
+
+def test_kitti_fisheye_figure():
+    from camrot.viz.models import kitti_fisheye_figure
+    fig, meta = kitti_fisheye_figure()
+    assert fig.ndim == 3 and fig.shape[1] > 3 * 720 and meta["rectified"].startswith("Pinhole")
