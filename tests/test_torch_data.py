@@ -84,6 +84,29 @@ def test_resize_collate_updates_K(frames):
         collate(items, mode="resize")
 
 
+def test_resize_collate_moves_keypoints_and_boxes_with_K():
+    """Resized keypoints and 2D boxes are where the resized K projects the same 3D points."""
+    rng = np.random.default_rng(3)
+    X = rng.uniform([-1, -1, 2], [1, 1, 6], (12, 3))
+    rows = []
+    for K, (w, h) in ((np.array([[500.0, 0.7, 310.2], [0, 480.0, 250.9], [0, 0, 1]]), (640, 480)),
+                      (np.array([[300.0, 0, 200.0], [0, 310.0, 140.0], [0, 0, 1]]), (400, 300))):
+        uv = X @ K.T
+        uv = uv[:, :2] / uv[:, 2:]
+        rows.append({"image": np.zeros((h, w, 3), np.uint8), "K": K, "keypoints": np.c_[uv, np.ones(12)],
+                     "cuboids": {"box2d": np.c_[uv[:6], uv[6:]]}})
+    before = [r["keypoints"].copy() for r in rows]
+    b = collate(rows, mode="resize", size=(333, 217))
+    for i in range(2):
+        p = X @ b["K"][i].numpy().T
+        p = p[:, :2] / p[:, 2:]
+        kp = b["keypoints"][i].numpy()
+        np.testing.assert_allclose(kp[:, :2], p, atol=1e-9)
+        assert (kp[:, 2] == 1).all()
+        np.testing.assert_allclose(b["cuboids"][i]["box2d"].reshape(-1, 2, 2), np.stack([p[:6], p[6:]], 1), atol=1e-9)
+        np.testing.assert_array_equal(rows[i]["keypoints"], before[i])  # the caller's arrays are not mutated
+
+
 def _draw(num_workers, seed, per_index=False):
     torch.manual_seed(seed)
     ds = CamRotDataset(Tiny(), camrot.RandomCameraRotation(yaw=10, pitch=5, roll=5, p=1.0, seed=7),

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 import torch
 
-from .geometry.camera import Camera
+from .geometry.camera import Camera, resize_pixels
 from .policy import RandomCameraRotation
 
 #: Dense per-pixel keys and how they are resized ("linear" or "nearest").
@@ -125,16 +125,13 @@ def collate(batch: Sequence[dict], mode: CollateMode = "pad", size: tuple[int, i
                 if isinstance(r.get(k), np.ndarray):
                     r[k] = _resize(r[k], target, how)
             r["K"] = new.K.copy()
-            if r.get("keypoints") is not None:
+            if r.get("keypoints") is not None:  # pixel locations resize about pixel centres, as K does
                 kp = np.array(r["keypoints"], dtype=np.float64, copy=True)
-                kp[:, 0] = (kp[:, 0] + 0.5) * sx - 0.5
-                kp[:, 1] = (kp[:, 1] + 0.5) * sy - 0.5
+                kp[:, :2] = resize_pixels(kp[:, :2], sx, sy)
                 r["keypoints"] = kp
             if isinstance(r.get("cuboids"), dict) and r["cuboids"].get("box2d") is not None:
-                b = np.array(r["cuboids"]["box2d"], dtype=np.float64, copy=True)
-                b[:, [0, 2]] = (b[:, [0, 2]] + 0.5) * sx - 0.5
-                b[:, [1, 3]] = (b[:, [1, 3]] + 0.5) * sy - 0.5
-                r["cuboids"] = dict(r["cuboids"], box2d=b)
+                b = np.asarray(r["cuboids"]["box2d"], dtype=np.float64)
+                r["cuboids"] = dict(r["cuboids"], box2d=resize_pixels(b.reshape(-1, 2, 2), sx, sy).reshape(b.shape))
         else:
             for k in DENSE_KEYS:
                 if isinstance(r.get(k), np.ndarray):

@@ -11,7 +11,7 @@ import numpy as np
 import torch
 
 from .._xp import like
-from ..geometry.camera import Camera
+from ..geometry.camera import Camera, check_intrinsics
 from ..geometry.canvas import Overflow, centred_intrinsics, expand_canvas
 from ..geometry.mirrors import mirror_matrix, mirrored_intrinsics
 from ..geometry.rotations import camera_rotation
@@ -20,18 +20,6 @@ from .transform import BatchedCameraTransform, geometry_dtype, on_host, size_wh
 Canvas = Literal["same", "expand"] | tuple[int, int]
 
 _NP = {torch.float32: np.float32, torch.float64: np.float64, torch.bool: np.bool_}
-
-
-def _check_K(K: Any) -> None:
-    """conventions.md: frames and pixels checks on a batch of K (numpy, or torch with one host sync):
-    finite, upper-triangular, K22 != 0, fx, fy > 0."""
-    xp = np if isinstance(K, np.ndarray) else torch
-    ok = (xp.isfinite(K).all(-1).all(-1) & (K[..., 2, 2] != 0) & (K[..., 1, 0] == 0) & (K[..., 2, 0] == 0)
-          & (K[..., 2, 1] == 0) & (K[..., 0, 0] * K[..., 2, 2] > 0) & (K[..., 1, 1] * K[..., 2, 2] > 0))
-    if not bool(ok.all()):
-        bad = int(np.flatnonzero(~np.asarray(ok.cpu() if xp is torch else ok))[0])
-        raise ValueError(f"K[{bad}] = {K[bad].tolist()} is not a valid intrinsic matrix "
-                         "[[fx, s, cx], [0, fy, cy], [0, 0, 1]] with finite entries and fx, fy > 0")
 
 
 def _per_sample(name: str, x: Any, B: int, dtype: torch.dtype, device: torch.device, host: bool) -> Any:
@@ -76,7 +64,7 @@ def rotation(K: torch.Tensor, image_size: Sequence[int], yaw: Any = 0.0, pitch: 
             K' with its principal point at the canvas centre ((W'-1)/2, (H'-1)/2), like the core's
             expand / valid canvases), or ``'expand'``: the smallest common canvas holding every
             sample's core ``expand`` canvas (reads the batch on the host: one device sync).
-        validate: check K (conventions.md: frames and pixels) with one host sync.
+        validate: check K (:func:`camrot.geometry.camera.check_intrinsics`; one host sync off the CPU).
     """
     if not isinstance(K, torch.Tensor) or K.ndim != 3 or K.shape[1:] != (3, 3):
         raise ValueError(f"K must be a (B, 3, 3) tensor, got "
@@ -88,12 +76,13 @@ def rotation(K: torch.Tensor, image_size: Sequence[int], yaw: Any = 0.0, pitch: 
     host = on_host(K, *(v for v in (yaw, pitch, roll, R) if isinstance(v, torch.Tensor)))
     xp = np if host else torch
     K = K.detach().numpy().astype(_NP[dt]) if host else K.to(dt)
-    if validate:
-        _check_K(K)
-    K = K / K[:, 2:3, 2:3]
+    K = check_intrinsics(K) if validate else K / K[:, 2:3, 2:3]
     if R is None:
-        A = camera_rotation(*(_per_sample(n, v, B, dt, dev, host) for n, v in
-                              (("yaw", yaw), ("pitch", pitch), ("roll", roll))), degrees=degrees)
+        angles = [_per_sample(n, v, B, dt, dev, host) for n, v in (("yaw", yaw), ("pitch", pitch), ("roll", roll))]
+        if host and B == 1:  # the scalar path of camera_rotation: less fixed cost for one sample
+            A = camera_rotation(*(float(a[0]) for a in angles), degrees=degrees)[None]
+        else:
+            A = camera_rotation(*angles, degrees=degrees)
     else:
         A = R.detach().numpy().astype(_NP[dt]) if host else R.to(dtype=dt, device=dev)
     if isinstance(canvas, str) and canvas == "same":

@@ -3,11 +3,13 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 
 from ..geometry.canvas import Overflow
 from ..geometry.mirrors import FREE_AXIS
+from ..geometry.sampling import check_interpolation
 from ..policy import AngleRange
 from ..policy import RandomCameraRotation as _CorePolicy
 from ..targets import apply
@@ -57,9 +59,7 @@ class RandomCameraRotation(nn.Module):
         if isinstance(canvas, str) and canvas not in ("same", "expand"):
             raise ValueError(f"canvas must be 'same', 'expand' or a (width, height) size, got {canvas!r}")
         self.canvas = canvas if isinstance(canvas, str) else tuple(int(v) for v in canvas)
-        if interpolation not in ("nearest", "bilinear", "bicubic"):
-            raise ValueError(f"interpolation must be 'nearest', 'bilinear' or 'bicubic', got {interpolation!r}")
-        self.interpolation, self.fill = interpolation, float(fill)
+        self.interpolation, self.fill = check_interpolation(interpolation), float(fill)
         self.max_canvas, self.on_overflow = max_canvas, on_overflow
         if chirality not in ("safe", "naive"):
             raise ValueError(f"chirality must be 'safe' or 'naive', got {chirality!r}")
@@ -88,10 +88,13 @@ class RandomCameraRotation(nn.Module):
         g = generator if generator is not None else self._generator(device)
         gdev = g.device if g is not None else device
         u = torch.rand((batch_size, 5), generator=g, device=gdev, dtype=dtype).to(device)
-        fired = u[:, 0] < self.p
-        ang = [torch.where(fired, lo + (hi - lo) * u[:, i + 1], torch.zeros_like(u[:, 0]))
-               for i, (lo, hi) in enumerate((self.yaw, self.pitch, self.roll))]
-        return {"fired": fired, "yaw": ang[0], "pitch": ang[1], "roll": ang[2], "mirrored": u[:, 4] < self.mirror}
+        xp, zero = (np, np.zeros((), u.numpy().dtype)) if u.device.type == "cpu" else (torch, torch.zeros_like(u[:, 0]))
+        v = u.numpy() if xp is np else u  # the same arithmetic on a numpy view: less fixed cost per call
+        fired = v[:, 0] < self.p
+        out = {"fired": fired, "mirrored": v[:, 4] < self.mirror}
+        for i, (name, (lo, hi)) in enumerate((("yaw", self.yaw), ("pitch", self.pitch), ("roll", self.roll))):
+            out[name] = xp.where(fired, lo + (hi - lo) * v[:, i + 1], zero)
+        return {k: torch.from_numpy(a) for k, a in out.items()} if xp is np else out
 
     def build(self, K: torch.Tensor, image_size: tuple[int, int], params: dict[str, torch.Tensor]) -> BatchedCameraTransform:
         """The deterministic batched transform for drawn parameters (sizes (W, H)).

@@ -22,12 +22,14 @@ import torch
 import torch.nn.functional as F
 
 from .._xp import like
-from ..geometry.dense import plane_map
+from ..geometry.dense import plane_map, plane_parts
 from ..geometry.homography import w_plane
+from ..geometry.sampling import check_interpolation
 from ._workspace import scratch
 
 FAR = 1e4  # normalised grid coordinate far outside [-1, 1] (zero padding for every interpolation)
 _EXACT_FLOAT = (torch.bool, torch.uint8, torch.int8, torch.int16)  # nearest through float32 is exact
+_NP = {torch.float32: np.float32, torch.float64: np.float64}
 Buffer = Callable[[str, tuple, torch.dtype], torch.Tensor]
 
 
@@ -35,10 +37,22 @@ def _fresh(device: torch.device) -> Buffer:
     return lambda name, shape, dtype: torch.empty(shape, dtype=dtype, device=device)
 
 
-def normaliser(src_size: Sequence[int], ref: torch.Tensor) -> torch.Tensor:
-    """(2, 3) map from source pixels (u, v, 1) to grid_sample coordinates, for a (W, H) source."""
+def normalisation(src_size: Sequence[int]) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(scale, offset) per axis that take source pixels (u, v) of a (W, H) source to grid_sample
+    coordinates: ``(2u + 1) / W - 1 = (2 / W) u + (1 / W - 1)``."""
     w, h = src_size
-    return like(np.array([[2.0 / w, 0.0, 1.0 / w - 1.0], [0.0, 2.0 / h, 1.0 / h - 1.0]]), ref)
+    return (2.0 / w, 2.0 / h), (1.0 / w - 1.0, 1.0 / h - 1.0)
+
+
+def grid_planes(H_inv: Any, src_size: Sequence[int]) -> Any:
+    """(..., 3, 3) coefficients (a, b, c) of the planes ``a u' + b v' + c`` of the grid's x and y
+    numerators and of w, for ``H_inv`` (..., 3, 3) (numpy or torch): :func:`normalisation` applied to
+    the rows of ``H_inv``, and :func:`~camrot.geometry.homography.w_plane` (elementwise: the same bits on both)."""
+    (sx, sy), (ox, oy) = normalisation(src_size)
+    wp = w_plane(H_inv)
+    x = sx * H_inv[..., 0, :] + ox * wp
+    y = sy * H_inv[..., 1, :] + oy * wp
+    return (np if isinstance(H_inv, np.ndarray) else torch).stack([x, y, wp], -2)
 
 
 def valid_from_grid(grid: torch.Tensor) -> torch.Tensor:
@@ -53,8 +67,8 @@ def pixel_grid(uv: torch.Tensor, src_size: Sequence[int], ok: torch.Tensor | Non
     ``ok`` (B, H', W') bool: where False (e.g. the ray misses the source camera) the location is
     sent far outside, so nothing is sampled there. Differentiable in ``uv``.
     """
-    n = normaliser(src_size, uv)
-    g = (uv * n[:, :2].diagonal() + n[:, 2]).clamp(-FAR, FAR)
+    scale, offset = normalisation(src_size)
+    g = (uv * like(np.array(scale), uv) + like(np.array(offset), uv)).clamp(-FAR, FAR)
     return g if ok is None else torch.where(ok[..., None], g, -FAR)
 
 
@@ -73,10 +87,9 @@ def homography_grid(H_inv: torch.Tensor, src_size: Sequence[int], dst_size: Sequ
     """
     (wd, hd), B, dev = dst_size, H_inv.shape[0], H_inv.device
     buffer = buffer or _fresh(dev)
-    abc = torch.cat([normaliser(src_size, H_inv) @ H_inv, w_plane(H_inv)[:, None]], 1)  # x, y numerators; w
-    grad = torch.is_grad_enabled() and abc.requires_grad
+    grad = torch.is_grad_enabled() and H_inv.requires_grad
     if batched or grad or dev.type != "cpu":
-        planes = plane_map(abc, wd, hd, dtype)  # (B, 3, H', W')
+        planes = plane_map(grid_planes(H_inv, src_size), wd, hd, dtype)  # (B, 3, H', W'): x, y numerators; w
         wm = planes[:, 2]
         if grad:
             grid = (planes[:, :2] / planes[:, 2:]).permute(0, 2, 3, 1)
@@ -86,24 +99,28 @@ def homography_grid(H_inv: torch.Tensor, src_size: Sequence[int], dst_size: Sequ
         if behind:
             grid = torch.where((wm > 0)[..., None], grid.clamp(-FAR, FAR), -FAR)
         return grid, wm, None
-    abc = abc.detach()
     cplx = torch.complex64 if dtype == torch.float32 else torch.complex128
     pairs = buffer("grid", (B, hd, wd), cplx)  # (x, y) interleaved: torch.complex is a fast interleave
     wm = buffer("w", (B, hd, wd), dtype)
     valid = torch.empty((B, hd, wd), dtype=torch.bool)
     gxy = scratch("gxy", (2, hd, wd), dtype, dev)  # numerators, then grid coordinates, then |.|
     slack = scratch("slack", (hd, wd), dtype, dev)
-    for b in range(B):
-        plane_map(abc[b, 2], wd, hd, dtype, out=wm[b])
-        plane_map(abc[b, :2], wd, hd, dtype, out=gxy)
-        gxy.div_(wm[b])
+    # the separable parts on numpy (small arrays: less fixed cost); their sums are plane_map's, bit for bit
+    abc = grid_planes(H_inv.detach().numpy(), src_size)
+    vs, us = (torch.from_numpy(p) for p in plane_parts(abc, wd, hd, _NP[dtype]))
+    gx, gy = gxy.unbind(0)
+    for wb, pb, ok, vw, uw, vxy, uxy in zip(wm.unbind(0), pairs.unbind(0), valid.unbind(0), vs[:, 2].unbind(0),
+                                            us[:, 2].unbind(0), vs[:, :2].unbind(0), us[:, :2].unbind(0)):
+        torch.add(vw, uw, out=wb)
+        torch.add(vxy, uxy, out=gxy)
+        gxy.div_(wb)
         if behind:
-            gxy.clamp_(-FAR, FAR).masked_fill_(wm[b] <= 0, -FAR)
-        torch.complex(gxy[0], gxy[1], out=pairs[b])
+            gxy.clamp_(-FAR, FAR).masked_fill_(wb <= 0, -FAR)
+        torch.complex(gx, gy, out=pb)
         # valid: max(|x|, |y|) < 1, as 1 - max clamped at 0 and read as bool (float -> bool is fast)
         gxy.abs_()
-        torch.maximum(gxy[0], gxy[1], out=slack)
-        valid[b].copy_(slack.neg_().add_(1.0).clamp_(min=0))
+        torch.maximum(gx, gy, out=slack)
+        ok.copy_(slack.neg_().add_(1.0).clamp_(min=0))
     return torch.view_as_real(pairs), wm, valid
 
 
@@ -196,10 +213,8 @@ class GridSampler:
         """Images / feature maps (B, C, H, W): float32/float64 as they are, float16/bfloat16 in float32,
         integers rounded and saturated (like OpenCV). ``fill`` blends at the footprint edge exactly as
         OpenCV's constant border (a coverage channel: ``out = sampled + fill (1 - coverage)``)."""
-        if interpolation == "nearest":
+        if check_interpolation(interpolation) == "nearest":
             return self.nearest(x, fill)
-        if interpolation not in ("bilinear", "bicubic"):
-            raise ValueError(f"interpolation must be 'nearest', 'bilinear' or 'bicubic', got {interpolation!r}")
         if not (x.is_floating_point() or x.dtype in _EXACT_FLOAT or x.dtype in (torch.int32, torch.int64)):
             raise TypeError(f"{interpolation} interpolation needs a numeric image, got {x.dtype}")
         xs = x

@@ -26,15 +26,13 @@ from .._xp import like
 from ..geometry.camera import Camera
 from ..geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners, cuboid_similarity
 from ..geometry.dense import update_depth, update_disparity, update_normals, update_points
-from ..geometry.homography import apply_homography, homography, w_plane
+from ..geometry.homography import apply_homography, exact_flip, homography, may_fall_behind
 from ..geometry.mirrors import FREE_AXIS, chirality_fix, corner_permutation
+from ..geometry.sampling import Interpolation, check_interpolation, inside_canvas
 from ._workspace import scratch
 from .sampling import GridSampler, dense_input, homography_grid
 
-Interpolation = Literal["nearest", "bilinear", "bicubic"]
 Chirality = Literal["safe", "naive"]
-
-_MIN_W = 1e-6  # below this w somewhere on the canvas, the grid is clamped and w <= 0 masked
 
 
 def size_wh(name: str, s: Any) -> tuple[int, int]:
@@ -58,23 +56,10 @@ def geometry_dtype(t: torch.Tensor) -> torch.dtype:
 
 
 def _exact_flips(H: np.ndarray, width: int, height: int) -> list[tuple[int, tuple[int, ...]]]:
-    """Samples whose H (B, 3, 3), normalised, is an exact pixel identity or flip of a width x height
-    canvas onto itself: (b, torch flip dims), with the core's tolerances."""
-    Hn = H / H[:, 2:3, 2:3]
-    off = np.abs(Hn[:, [0, 1, 2, 2], [1, 0, 0, 1]]).max(1) <= 1e-12
-    found = []
-    for b in np.flatnonzero(off):
-        dims = []
-        for dim, scale, shift, n in ((-1, Hn[b, 0, 0], Hn[b, 0, 2], width), (-2, Hn[b, 1, 1], Hn[b, 1, 2], height)):
-            if abs(scale - 1) < 1e-12 and abs(shift) < 1e-9:
-                continue
-            if abs(scale + 1) < 1e-12 and abs(shift - (n - 1)) < 1e-9:
-                dims.append(dim)
-                continue
-            break
-        else:
-            found.append((int(b), tuple(sorted(dims))))
-    return found
+    """Samples whose H (B, 3, 3) is an exact pixel identity or flip of the canvas onto itself
+    (:func:`camrot.geometry.homography.exact_flip`): (b, torch flip dims of a (C, H, W) map)."""
+    flips = [exact_flip(Hb, width, height) for Hb in H]
+    return [(b, tuple(ax - 2 for ax in f)) for b, f in enumerate(flips) if f is not None]
 
 
 class BatchedCameraTransform:
@@ -108,7 +93,8 @@ class BatchedCameraTransform:
         self._host: tuple[np.ndarray, np.ndarray] | None = None  # (H, H_inv) float64 on the host, CPU only
         if on_host(self.R, self.K_src, self.K_dst):  # same core formulas on numpy: LAPACK per 3x3 is slow in torch
             Rn, Ks, Kd = (t.detach().numpy() for t in (self.R, self.K_src, self.K_dst))
-            H, H_inv = homography(Ks, Rn, Kd), homography(Kd, np.linalg.inv(Rn), Ks)
+            Ri, Ksi, Kdi = np.split(np.linalg.inv(np.concatenate([Rn, Ks, Kd])), 3)  # one LAPACK call
+            H, H_inv = homography(Ks, Rn, Kd, Ksi), homography(Kd, Ri, Ks, Kdi)
             self.H, self.H_inv = torch.from_numpy(H), torch.from_numpy(H_inv)
             self.is_mirror = torch.from_numpy(np.linalg.det(Rn) < 0)
             self._host = (np.asarray(H, np.float64), np.asarray(H_inv, np.float64))
@@ -182,15 +168,10 @@ class BatchedCameraTransform:
         return torch.empty(shape, dtype=dtype, device=self.device)
 
     def _behind_possible(self) -> bool:
-        """Whether w can fall below _MIN_W on the canvas (decided from its 4 corners; w is affine).
-
-        Checked on the host for CPU tensors; on other devices assumed True (no sync).
-        """
-        if self._host is None:
-            return True
-        wd, hd = self.dst_size
-        corners = np.array([[u, v, 1.0] for u in (-0.5, wd - 0.5) for v in (-0.5, hd - 0.5)])
-        return bool((w_plane(self._host[1]) @ corners.T).min() <= _MIN_W)
+        """Whether a destination ray can fall behind the source camera
+        (:func:`camrot.geometry.homography.may_fall_behind`): decided on the host for CPU tensors;
+        on other devices assumed True (no sync)."""
+        return self._host is None or may_fall_behind(self._host[1], *self.dst_size)
 
     def _grids(self, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
         """(grid (B, H', W', 2), w (B, H', W')) in ``dtype`` (float32 or float64), cached."""
@@ -258,9 +239,7 @@ class BatchedCameraTransform:
         the grid for bilinear / bicubic).
         """
         x, squeeze = self._dense("image", img)
-        if interpolation not in ("nearest", "bilinear", "bicubic"):
-            raise ValueError(f"interpolation must be 'nearest', 'bilinear' or 'bicubic', got {interpolation!r}")
-        out = self.sampler().image(x, interpolation, fill)
+        out = self.sampler().image(x, check_interpolation(interpolation), fill)
         return out[:, 0] if squeeze else out
 
     def _nearest(self, name: str, x: Any, fill: Any, channels: int | None = None) -> torch.Tensor:
@@ -312,12 +291,10 @@ class BatchedCameraTransform:
     def warp_normals(self, normals: torch.Tensor, interpolation: Interpolation = "nearest") -> torch.Tensor:
         """Camera-frame normals (B, 3, H, W): sample, then ``n' = R^-T n`` re-normalised (zero stays zero)."""
         x, _ = self._dense("normals", normals, 3)
-        if interpolation == "nearest":
+        if check_interpolation(interpolation) == "nearest":
             s = self.sampler().nearest(x)
-        elif interpolation in ("bilinear", "bicubic"):
-            s = self.sampler().sample(x, interpolation)
         else:
-            raise ValueError(f"interpolation must be 'nearest', 'bilinear' or 'bicubic', got {interpolation!r}")
+            s = self.sampler().sample(x, interpolation)
         return self._per_pixel(s.to(torch.promote_types(x.dtype, torch.float32)), update_normals).to(x.dtype)
 
     def warp_pointmap(self, points: torch.Tensor, fill: float = 0) -> torch.Tensor:
@@ -410,9 +387,7 @@ class BatchedCameraTransform:
         out, w = apply_homography(self.H.to(p.dtype), p)
         front = w > 0
         out = torch.where(front[..., None], out, float("nan"))
-        wd, hd = self.dst_size
-        inside = (out[..., 0] >= -0.5) & (out[..., 0] <= wd - 0.5) & (out[..., 1] >= -0.5) & (out[..., 1] <= hd - 0.5)
-        visible = front & inside
+        visible = front & inside_canvas(out, *self.dst_size)
         if mask is not None:
             visible = visible & mask.to(torch.bool)
         return out, visible
