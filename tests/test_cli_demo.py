@@ -46,13 +46,13 @@ def _indoor_corners() -> tuple[camrot.Camera, np.ndarray]:
 
 def _kitti_corners() -> tuple[camrot.Camera, np.ndarray]:
     f = kitti.load_frame(DATA / "kitti" / "training", "000001", with_points=False)
-    c = f.cuboids_cam2()
-    keep = [i for i, o in enumerate(f.objects) if o.type != "DontCare"]
+    c = f.cuboids_cam2()                                  # the real objects (DontCare has no 3D box)
+    assert len(c["R"]) == len(f.real_objects()) == 3
     # corners from the label's (ry, location, dims) directly, Omni3D order: x = l, y = h, z = w
     signs = np.array([[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1],
                       [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]], float)
-    corners = np.einsum("nij,nkj->nki", c["R"][keep], signs[None] * c["size"][keep][:, None] / 2)
-    return f.camera, corners + c["center"][keep][:, None]
+    corners = np.einsum("nij,nkj->nki", c["R"], signs[None] * c["size"][:, None] / 2)
+    return f.camera, corners + c["center"][:, None]
 
 
 def _segments(K: np.ndarray, corners: np.ndarray, near: float = 0.05) -> np.ndarray:

@@ -70,8 +70,7 @@ def test_labels_follow_and_nothing_is_dropped(camrot_data: Path, yaw: float):
     real = [o for o in frame.objects if o.type != "DontCare"]
     assert len(res.cuboids_rect) == len(real) and np.all(res.yaw_refit_error < 1e-9)   # pure yaw: exact
     c = frame.cuboids_cam2()
-    keep = [i for i, o in enumerate(frame.objects) if o.type != "DontCare"]
-    R1, c1, s1 = T.apply_cuboids(c["R"][keep], c["center"][keep], c["size"][keep], free_axis=KITTI_FREE_AXIS)
+    R1, c1, s1 = T.apply_cuboids(c["R"], c["center"], c["size"], free_axis=KITTI_FREE_AXIS)
     boxes, front = T.boxes2d_from_cuboids(R1, c1, s1)
     new = [o for o in res.objects if o.type != "DontCare"]
     seen = [bool(f and b[2] > b[0] and b[3] > b[1]) for b, f in zip(boxes, front)]

@@ -81,8 +81,8 @@ def transform_labels(frame: KittiFrame, T: CameraTransform) -> tuple[list[KittiO
     full: list[dict] = []
     err = np.zeros(0)
     if real:
-        c = frame.cuboids_cam2()
-        R1, c1, s1 = T.apply_cuboids(c["R"][real], c["center"][real], c["size"][real], free_axis=KITTI_FREE_AXIS)
+        c = frame.cuboids_cam2()                           # one per real object, in file order
+        R1, c1, s1 = T.apply_cuboids(c["R"], c["center"], c["size"], free_axis=KITTI_FREE_AXIS)
         proj, front = T.boxes2d_from_cuboids(R1, c1, s1, clip=False)
         boxes = np.where(front[:, None], clip_boxes(np.nan_to_num(proj), T.dst.width, T.dst.height), 0.0)
         trunc = np.where(front, box_truncation(proj, boxes), 1.0)

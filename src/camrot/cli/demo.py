@@ -51,9 +51,8 @@ class Scene:
 
 def kitti_scene(root: Path, index: str) -> Scene:
     f = kitti.load_frame(root, index)
-    keep = [i for i, o in enumerate(f.objects) if o.type != "DontCare"]
     c = f.cuboids_cam2()
-    corners = cuboid_corners(c["R"][keep], c["center"][keep], c["size"][keep])
+    corners = cuboid_corners(c["R"], c["center"], c["size"])
     pts = f.lidar_in_cam2() if f.points is not None else None
     return Scene(f"KITTI {index}", f.image, f.camera, corners, pts)
 

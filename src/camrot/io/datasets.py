@@ -76,10 +76,8 @@ class KittiDataset:
 
     def load(self, key: str) -> Sample:
         f = kitti.load_frame(self.root, key, with_points=self.with_points)
-        keep = [i for i, o in enumerate(f.objects) if o.type != "DontCare"]
         cub = f.cuboids_cam2()
-        cub = {k: v[keep] for k, v in cub.items()}
-        objs = [f.objects[i] for i in keep]
+        objs = f.real_objects()
         pts = f.lidar_in_cam2() if f.points is not None else None
         return Sample(key, f.image, f.camera, cub, [o.type for o in objs],
                       np.array([o.bbox for o in objs]).reshape(-1, 4), "visible",

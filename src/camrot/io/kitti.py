@@ -189,9 +189,14 @@ class KittiFrame:
         X = self.points[:, :3].astype(np.float64) @ T[:3, :3].T + T[:3, 3]
         return X @ R.T + t
 
-    def cuboids_cam2(self) -> dict[str, np.ndarray]:
-        """Label cuboids in camera 2's own frame (R, center, size=(l, h, w) extents)."""
-        c = objects_to_cuboids(self.objects)
+    def real_objects(self) -> list[KittiObject]:
+        """The labelled objects, without the DontCare regions (which have no 3D box: dimensions -1)."""
+        return [o for o in self.objects if o.type != "DontCare"]
+
+    def cuboids_cam2(self, dontcare: bool = False) -> dict[str, np.ndarray]:
+        """Label cuboids in camera 2's own frame (R, center, size=(l, h, w) extents), one per
+        :meth:`real_objects` entry (per ``objects`` entry with ``dontcare=True``)."""
+        c = objects_to_cuboids(self.objects if dontcare else self.real_objects())
         R, t = self.rect_to_cam2()
         return dict(R=R @ c["R"], center=c["center"] @ R.T + t, size=c["size"])
 
