@@ -18,20 +18,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from bench_core import median_ms  # noqa: E402 (benchmarks/ is on sys.path when run as a script)
 from camrot.io.nuscenes import load_sample
 from camrot.rig import RandomRigRotation, Rig, RigTransform, camera_labels
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "nuscenes_demo"
-
-
-def median_ms(fn, repeats: int) -> float:
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts) * 1e3)
 
 
 def main() -> None:

@@ -8,13 +8,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 
 from camrot.io.nuscenes import load_sample
 from camrot.rig import Rig, rig_rotation
 from render import RigScene, render
+from test_render_oracle import _interior
 
 DATA = Path(__file__).parent / "data" / "nuscenes_demo"
 W, H = 400, 225
@@ -42,19 +42,6 @@ def rig_sample():
     return {"cameras": cams, "lidar2ego": real["lidar2ego"]}
 
 
-def _interior(valid: np.ndarray, z_true: np.ndarray) -> np.ndarray:
-    valid = cv2.erode(valid.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
-    zl = np.log(np.maximum(z_true, 1e-3))
-    edge = np.zeros_like(valid)
-    for ax in (0, 1):
-        g = np.abs(np.diff(zl, axis=ax)) > 0.02
-        pad = [(0, 0), (0, 0)]
-        pad[ax] = (0, 1)
-        edge |= np.pad(g, pad) | np.pad(g, [(p[1], p[0]) for p in pad])
-    edge = cv2.dilate(edge.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
-    return valid & ~edge & (z_true > 0)
-
-
 @pytest.mark.parametrize("name,angles", [("CAM_FRONT_LEFT", (7.0, -4.0, 5.0)), ("CAM_BACK", (-9.0, 3.0, 0.0)),
                                          ("CAM_FRONT_RIGHT", (0.0, 0.0, 12.0))])
 def test_turned_camera_matches_direct_render(rig_sample, name, angles):
@@ -67,7 +54,7 @@ def test_turned_camera_matches_direct_render(rig_sample, name, angles):
     for from_cam in (None, o["cam2lidar"]):
         img_true, z_true = _render_from(o["K"], o["lidar2cam"], from_cam, o["transform"].dst_size)
         assert img_true.shape[:2] == o["image"].shape[:2]
-        m = _interior(o["valid_mask"], z_true)
+        m = _interior(o["transform"], z_true)
         assert m.mean() > 0.3
         err = np.abs(o["image"] - img_true)[m]
         assert err.mean() < 0.01 and np.quantile(err, 0.99) < 0.06, (err.mean(), np.quantile(err, 0.99))
@@ -79,7 +66,7 @@ def test_turned_camera_matches_direct_render(rig_sample, name, angles):
         assert np.median(rel) < 1e-3 and within.mean() > 0.99, (np.median(rel), within.mean())
     # discriminates: the un-updated extrinsic renders a visibly different view
     img_old, _ = _render_from(o["K"], rig_sample["cameras"][name]["lidar2cam"], None, o["transform"].dst_size)
-    m = _interior(o["valid_mask"], z_true)
+    m = _interior(o["transform"], z_true)
     assert np.abs(o["image"] - img_old)[m].mean() > 5 * np.abs(o["image"] - img_true)[m].mean()
     # every other camera is bit-identical
     for other in rig.names:

@@ -378,6 +378,17 @@ def _visible(T: CameraTransform, R: np.ndarray, c: np.ndarray, s: np.ndarray) ->
     return boxes, front & area & (c[:, 2] > 0)
 
 
+def _may_see(T: CameraTransform, c: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Cheap pre-test of :data:`LABEL_RULE` for objects within spheres (centre c (n, 3) in the new
+    camera frame, radius r (n,)): False only where the centre is behind the camera or the sphere lies
+    wholly outside one side plane of the canvas frustum (so the rule fails)."""
+    rays = T.dst.rays(T.dst.corners())                        # (4, 3), the canvas corners
+    n = np.cross(rays, np.roll(rays, -1, axis=0))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    n *= np.sign(n @ rays.mean(0))[:, None]                    # inward: the mean corner ray is inside
+    return (c[:, 2] > 0) & ((c @ n.T) >= -r[:, None]).all(1)
+
+
 def camera_labels(T: CameraTransform, instances: Mapping[str, Any], boxes: Any = None, lidar2cam: Any = None,
                   objects: Mapping[str, Any] | None = None, box_mode: BoxMode = "keep_yaw",
                   error_tol: float = 1e-6, camera: str = "camera") -> dict:
@@ -420,7 +431,6 @@ def camera_labels(T: CameraTransform, instances: Mapping[str, Any], boxes: Any =
         fields[k] = a
     R0, c0, s0 = camera_boxes_to_cuboids(b3) if n else (np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3)))
     idx = np.asarray(instances.get("lidar_index", np.full(n, -1)), dtype=np.int64)
-    R1, c1, s1 = T.apply_cuboids(R0, c0, s0) if n else (R0, c0, s0)
     entered = np.zeros(n, bool)
 
     # objects that may enter: LiDAR boxes not among this camera's instances
@@ -432,14 +442,13 @@ def camera_labels(T: CameraTransform, instances: Mapping[str, Any], boxes: Any =
             j = dist.argmin(1)
             idx = idx.copy()
             idx[idx < 0] = np.where(dist[np.arange(len(j)), j] < MATCH_TOL, j, -1)
-        new = np.setdiff1d(np.arange(len(cL)), idx)
-        new = new[cL[new] @ T.R[2] > 0]  # the rule needs the centre in front of the new camera
-        # the label the dataset would give it in the old camera (its yaw-only fit), then the turn
+        cand = np.ones(len(cL), bool)
+        cand[idx[idx >= 0]] = False
+        new = np.flatnonzero(cand)
+        new = new[_may_see(T, cL[new] @ T.R.T, np.linalg.norm(sL[new], axis=1) / 2)]
+        # the label the dataset would give it in the old camera (its yaw-only fit), turned below with the rest
         ry0, c0n, s0n, _ = yaw_only_fit_camera(RL[new], cL[new], sL[new], "keep_yaw")
-        Rn, cn, sn = T.apply_cuboids(rot_y(ry0), c0n, s0n) if len(new) else (RL[:0], cL[:0], sL[:0])
-        _, vis_new = _visible(T, Rn, cn, sn)
-        new = new[vis_new]
-        R1, c1, s1 = np.concatenate([R1, Rn[vis_new]]), np.concatenate([c1, cn[vis_new]]), np.concatenate([s1, sn[vis_new]])
+        R0, c0, s0 = np.concatenate([R0, rot_y(ry0)]), np.concatenate([c0, c0n]), np.concatenate([s0, s0n])
         idx = np.concatenate([idx, new])
         entered = np.concatenate([entered, np.ones(len(new), bool)])
         objects = objects or {}
@@ -455,6 +464,7 @@ def camera_labels(T: CameraTransform, instances: Mapping[str, Any], boxes: Any =
                                 dtype=a.dtype if a.dtype != bool else np.float64)
             fields[k] = np.concatenate([a, extra.astype(a.dtype, copy=False)]) if a.dtype != object else \
                 np.concatenate([a, extra.astype(object)])
+    R1, c1, s1 = T.apply_cuboids(R0, c0, s0) if len(c0) else (R0, c0, s0)
 
     bbox, keep = _visible(T, R1, c1, s1)
     if box_mode not in ("keep_yaw", "refit", "error"):

@@ -89,6 +89,18 @@ def _mat(layout: str, name: str, key: str, M: Any) -> np.ndarray:
     return a
 
 
+def _turn(cams: dict, aug: Any, key: int | None) -> tuple[RigTransform, dict]:
+    """The rig transform for these cameras and its result, per camera."""
+    sample = {"cameras": cams}
+    T = _resolve(aug, Rig.from_sample(sample), key)
+    return T, T.apply(sample, valid_mask=False)["cameras"]
+
+
+def _images_and_intrinsics(out_s: dict, back: dict, names: list[str]) -> tuple[list, list]:
+    """The turned images (in the caller's type) and 4x4 intrinsics, in camera order."""
+    return [back[n](out_s[n]["image"]) for n in names], [intrinsics4(out_s[n]["K"]) for n in names]
+
+
 def _record(T: RigTransform) -> dict:
     return {n: dict(applied=not t.is_identity, R=t.R.copy(), H=t.H.copy(), K_src=t.src.K.copy(),
                     K_dst=t.dst.K.copy(), src_shape=(t.src.height, t.src.width),
@@ -125,12 +137,9 @@ def bevfusion(results: Mapping[str, Any], aug: RigTransform | RandomRigRotation,
                       "lidar2cam": _mat(layout, name, "lidar2camera", results["lidar2camera"][i]),
                       "cam2lidar": _mat(layout, name, c2l, results[c2l][i]),
                       "cam2ego": _mat(layout, name, "camera2ego", results["camera2ego"][i])}
-    sample = {"cameras": cams}
-    T = _resolve(aug, Rig.from_sample(sample), key)
-    out_s = T.apply(sample)["cameras"]
+    T, out_s = _turn(cams, aug, key)
     out = dict(results)
-    out["img"] = [back[n](out_s[n]["image"]) for n in names]
-    out["camera_intrinsics"] = [intrinsics4(out_s[n]["K"]) for n in names]
+    out["img"], out["camera_intrinsics"] = _images_and_intrinsics(out_s, back, names)
     out["lidar2camera"] = [out_s[n]["lidar2cam"] for n in names]
     out[c2l] = [out_s[n]["cam2lidar"] for n in names]
     out["camera2ego"] = [out_s[n]["cam2ego"] for n in names]
@@ -180,12 +189,9 @@ def petr(results: Mapping[str, Any], aug: RigTransform | RandomRigRotation, key:
         lidar2cam[name] = _petr_lidar2cam(layout, name, results["extrinsics"][i])
         cams[name] = {"image": img, "K": _mat(layout, name, "intrinsics", results["intrinsics"][i])[:3, :3],
                       "lidar2cam": lidar2cam[name]}
-    sample = {"cameras": cams}
-    T = _resolve(aug, Rig.from_sample(sample), key)
-    out_s = T.apply(sample)["cameras"]
+    T, out_s = _turn(cams, aug, key)
     out = dict(results)
-    out["img"] = [back[n](out_s[n]["image"]) for n in names]
-    out["intrinsics"] = [intrinsics4(out_s[n]["K"]) for n in names]
+    out["img"], out["intrinsics"] = _images_and_intrinsics(out_s, back, names)
     out["extrinsics"] = [out_s[n]["lidar2cam"].T for n in names]
     out["lidar2img"] = [projection_matrix(out_s[n]["K"], out_s[n]["lidar2cam"]) for n in names]
     if "img_shape" in results:
@@ -298,9 +304,7 @@ def bevdet(results: Mapping[str, Any], aug: RigTransform | RandomRigRotation, ke
             c2l[:3, 3] = np.asarray(info["sensor2lidar_translation"], np.float64)
             d["cam2lidar"] = c2l
         cams[name] = d
-    sample = {"cameras": cams}
-    T = _resolve(aug, Rig.from_sample(sample), key)
-    out_s = T.apply(sample)["cameras"]
+    T, out_s = _turn(cams, aug, key)
     new_cams = dict(curr["cams"])
     for name in names:
         info, o = dict(curr["cams"][name]), out_s[name]
