@@ -244,15 +244,18 @@ def test_sparse_3d_targets_are_exact():
 @pytest.mark.parametrize("name", list(MODELS))
 def test_cuboid_boxes_from_dense_edges(name):
     T = model_rotation(MODELS[name], **ANGLES)
-    Ro = np.stack([camrot.geometry.rot_y(np.array(a)) for a in (0.3, -0.7, 1.2)])
-    c = np.array([[-1.0, 0.5, 5.0], [1.5, 0.8, 4.0], [0.2, 0.3, 2.5]])
-    s = np.array([[1.2, 1.0, 2.0], [0.8, 1.5, 1.0], [1.0, 1.0, 1.0]])
+    Ro = np.stack([camrot.geometry.rot_y(np.array(a)) for a in (0.3, -0.7, 1.2, 0.1)])
+    c = np.array([[-1.0, 0.5, 5.0], [1.5, 0.8, 4.0], [0.2, 0.3, 2.5], [0.0, 1.2, 2.0]])
+    s = np.array([[1.2, 1.0, 2.0], [0.8, 1.5, 1.0], [1.0, 1.0, 1.0], [6.0, 0.5, 0.5]])  # the last: a long kerb
     Ro2, c2, s2 = T.apply_cuboids(Ro, c, s)
     boxes, vis = T.boxes2d_from_cuboids(Ro2, c2, s2, clip=False)
     # oracle: 20 000 samples per edge
     dense, _ = T.boxes2d_from_cuboids(Ro2, c2, s2, clip=False, samples=20000)
     assert vis.all()
     assert np.abs(boxes - dense).max() < 0.02, np.abs(boxes - dense).max()
+    if name != "radtan":  # the fisheyes bend the kerb's long edges: its corners alone miss the box by pixels
+        corners_only, _ = T.boxes2d_from_cuboids(Ro2, c2, s2, clip=False, samples=2)
+        assert np.abs(corners_only - dense).max() > 1.0
     # the sampled box never exceeds the dense one (samples are points of the curve)
     assert (boxes[:, :2] >= dense[:, :2] - 1e-9).all() and (boxes[:, 2:] <= dense[:, 2:] + 1e-9).all()
 
