@@ -274,3 +274,37 @@ def test_ctrl_c_stops_cleanly_and_resumes(camrot_data: Path, tmp_path: Path) -> 
     assert _augment(camrot_data / "kitti", out, *opts, "--workers", "1") == 0
     assert not list(out.rglob(".*.tmp"))
     assert _tree(out) == _tree(ref)
+
+
+def test_with_originals_and_infos_make_a_complete_training_set(camrot_data: Path, tmp_path: Path, capsys) -> None:
+    import pickle
+
+    from camrot.io.omni3d import read_omni3d
+
+    out = tmp_path / "k"
+    assert _augment(camrot_data / "kitti", out, "--copies", "2", "--with-originals", "--infos", "--workers", "1") == 0
+    src = camrot_data / "kitti" / "training"
+    for sub, ext in (("image_2", ".png"), ("calib", ".txt"), ("label_2", ".txt"), ("velodyne", ".bin")):
+        for idx in ("000000", "000001"):
+            assert (out / "training" / sub / f"{idx}{ext}").read_bytes() == (src / sub / f"{idx}{ext}").read_bytes()
+    stems = (out / "ImageSets" / "train.txt").read_text().split()
+    assert stems == sorted(["000000", "000001", "00000000", "00000001", "01000000", "01000001"])
+    infos = pickle.loads((out / "kitti_infos_train.pkl").read_bytes())
+    assert len(infos["data_list"]) == len(stems)
+    assert sorted(Path(d["images"]["CAM2"]["img_path"]).stem for d in infos["data_list"]) == stems
+    capsys.readouterr()
+    assert main(["check", str(out), "-n", "0"]) == 0
+    # Omni3D: the originals' records and images join the augmented ones in one JSON
+    o = tmp_path / "o"
+    assert _augment(camrot_data / "omni3d_sunrgbd", o, "--copies", "2", "--with-originals", "--workers", "1") == 0
+    d, s = read_omni3d(o / "omni3d_sunrgbd.json"), read_omni3d(camrot_data / "omni3d_sunrgbd" / "omni3d_sunrgbd.json")
+    assert len(d.images) == 3 and len(d.annotations) == 3 * len(s.annotations)
+    orig = {k: v for k, v in s.images[0].items() if k != "points_path"}
+    assert d.images[0] == orig and d.annotations[:len(s.annotations)] == s.annotations
+    assert len({im["id"] for im in d.images}) == 3 and len({a["id"] for a in d.annotations}) == len(d.annotations)
+    for im in d.images:
+        assert (o / im["file_path"]).exists()
+    capsys.readouterr()
+    assert main(["check", str(o)]) == 0
+    assert _augment(camrot_data / "omni3d_sunrgbd", tmp_path / "o2", "--infos") == 2
+    assert "--infos" in capsys.readouterr().err

@@ -52,6 +52,8 @@ COPY_BITS = 20
 DEFAULT_PRESET = {"kitti": "kitti_mvxnet", "omni3d": "omni3d_sunrgbd"}
 #: rotation probability of an offline copy when --p is not given (the presets' p is for online use)
 OFFLINE_P = 1.0
+#: the copy index of a source frame copied unchanged (--with-originals)
+ORIGINAL = -1
 
 
 # -- files --------------------------------------------------------------------------
@@ -82,6 +84,8 @@ class Config:
     policy: dict
     lidar: str = "camera"
     sidecar: bool = True
+    with_originals: bool = False
+    infos: bool = False
 
     def to_json(self) -> str:
         return json.dumps(self.__dict__, sort_keys=True, indent=1)
@@ -112,6 +116,9 @@ def _context(cfg: Config) -> Context:
 
 
 def stem_of(fmt: str, key: str, copy: int) -> str:
+    """Output stem of copy ``copy`` of sample ``key`` (``copy = ORIGINAL``: the source frame itself)."""
+    if copy == ORIGINAL:
+        return key if fmt == "kitti" else f"{key}_orig"
     if fmt == "kitti":
         return f"{copy:02d}{key}" if key.isdigit() else f"{key}_{copy:02d}"
     return f"{key}_c{copy:02d}"
@@ -205,11 +212,48 @@ def omni3d_finish(cfg: Config, units: list[tuple[int, str, int]]) -> Path:
     return path
 
 
+# -- originals (--with-originals) ------------------------------------------------------------------
+
+def kitti_original(ctx: Context, key: str) -> dict:
+    """Copy a source frame's files unchanged, under its own stem."""
+    root, out = ctx.ds.root, ctx.out / "training"
+    img = kitti.image_file(root, key)
+    files = [(img, out / "image_2" / img.name), (root / "calib" / f"{key}.txt", out / "calib" / f"{key}.txt")]
+    for sub, ext in (("label_2", ".txt"), ("velodyne", ".bin")):
+        if (root / sub / f"{key}{ext}").exists():
+            files.append((root / sub / f"{key}{ext}", out / sub / f"{key}{ext}"))
+    for src, dst in files:
+        atomic_write(dst, src.read_bytes())
+    return dict(stem=key, original=True)
+
+
+def omni3d_original(ctx: Context, key: str) -> dict:
+    rec = dict(ctx.ds.records[key])
+    anns = rec.pop("annotations", [])
+    rec.pop("points_path", None)  # the point file is not copied
+    atomic_write(ctx.out / rec["file_path"], (ctx.ds.root / rec["file_path"]).read_bytes())
+    stem = stem_of("omni3d", key, ORIGINAL)
+    atomic_write(ctx.out / STATE / "parts" / f"{stem}.json", json.dumps(dict(image=rec, annotations=anns)))
+    return dict(stem=stem, objects=len(anns), original=True)
+
+
+def _check_omni3d_ids(ds: Any, copies: int) -> None:
+    """With the originals in the same JSON, augmented ids (id * 1000 + copy) must not take an original's id."""
+    for what, items in (("image", ds.dataset.images), ("annotation", ds.dataset.annotations)):
+        ids = {int(x["id"]) for x in items if "id" in x}
+        clash = ids & {i * 1000 + c for i in ids for c in range(copies)}
+        if clash:
+            raise ValueError(f"--with-originals: the augmented {what} ids (id * 1000 + copy) would repeat source "
+                             f"ids (e.g. {min(clash)}); merge the JSONs yourself with new ids (docs/cli.md)")
+
+
 # -- units ----------------------------------------------------------------------------------------
 
 def augment_unit(cfg: Config, index: int, key: str, copy: int) -> dict:
     """One (sample, copy): its transform, its files (atomic); the engine writes its done-marker."""
     ctx = _context(cfg)
+    if copy == ORIGINAL:
+        return (kitti_original if cfg.fmt == "kitti" else omni3d_original)(ctx, key)
     return (kitti_unit if cfg.fmt == "kitti" else omni3d_unit)(ctx, index, key, copy)
 
 
@@ -249,8 +293,12 @@ def make_config(args: argparse.Namespace) -> Config:
     d.update(canvas=args.canvas, max_canvas=args.max_canvas, on_overflow="clamp", free_axis=2)
     src = str(kitti_root(args.dataset) if ds.fmt == "kitti" else omni3d_json(args.dataset))
     check_out_dir(args.dataset, src, args.out)
+    if args.infos and ds.fmt != "kitti":
+        raise ValueError("--infos writes an mmdet3d KITTI info pkl; this dataset is Omni3D (its JSON is the index)")
+    if args.with_originals and ds.fmt == "omni3d":
+        _check_omni3d_ids(ds, args.copies)
     cfg = Config(os.path.abspath(src), ds.fmt, os.path.abspath(args.out), args.copies, args.seed, d, args.lidar,
-                 not args.no_sidecar)
+                 not args.no_sidecar, args.with_originals, args.infos)
     cfg.make_policy()  # a bad policy is refused here, before the output folder is touched
     return cfg
 
@@ -298,7 +346,8 @@ def augment(cfg: Config, engine: str = "local", workers: int | None = None, limi
     stale = _clean_temps(out)
     if stale:
         log.info("removed %d temp files of an interrupted run", stale)
-    units = [(stem_of(cfg.fmt, k, c), (i, k, c)) for i, k in enumerate(keys) for c in range(cfg.copies)]
+    copies = ([ORIGINAL] if cfg.with_originals else []) + list(range(cfg.copies))
+    units = [(stem_of(cfg.fmt, k, c), (i, k, c)) for i, k in enumerate(keys) for c in copies]
     done_dir = state / "done"
     n_done0 = sum(is_done(done_dir, name) for name, _ in units)
     t0 = time.perf_counter()
@@ -318,7 +367,7 @@ def augment(cfg: Config, engine: str = "local", workers: int | None = None, limi
         bar.close()
     wall = time.perf_counter() - t0
     failed = [r for r in results if "error" in r]
-    done_now = [r for r in results if "error" not in r and not r.get("skipped")]
+    done_now = [r for r in results if "error" not in r and not r.get("skipped") and not r.get("original")]
     all_done = [(name, u) for name, u in units if is_done(done_dir, name)]
     summary: dict[str, Any] = dict(units=len(units), done=len(all_done), written_now=len(done_now),
                                    resumed=resumed, interrupted=interrupted,
@@ -330,6 +379,10 @@ def augment(cfg: Config, engine: str = "local", workers: int | None = None, limi
         errs = [r["yaw_refit_err_max"] for r in done_now if "yaw_refit_err_max" in r]
         if errs:
             summary["yaw_refit_corner_error_m"] = dict(max=max(errs), mean=float(np.mean(errs)))
+        if cfg.infos and len(all_done) == len(units) and not interrupted:
+            from ..io.kitti_mmdet3d import convert
+            convert(out / "training", out / "kitti_infos_train.pkl", indices=stems)
+            summary["infos"] = str(out / "kitti_infos_train.pkl")
     elif len(all_done) == len(units):
         summary["json"] = str(omni3d_finish(cfg, [u for _, u in units]))
     elif not interrupted:
@@ -395,6 +448,11 @@ def register(subparsers: Any) -> None:
     p.add_argument("--lidar", choices=("camera", "rig"), default="camera",
                    help="KITTI LiDAR: 'camera' keeps the points and updates Tr_velo_to_cam; 'rig' rotates them")
     p.add_argument("--no-sidecar", action="store_true", help="KITTI: no label_3d/*.json with full rotations")
+    p.add_argument("--with-originals", action="store_true",
+                   help="also copy every source frame unchanged into the output (KITTI: its own stem; Omni3D: its "
+                   "record and image in the same JSON), so the output is a complete training set")
+    p.add_argument("--infos", action="store_true",
+                   help="KITTI: also write DIR/kitti_infos_train.pkl (mmdet3d 1.x infos of every frame written)")
     p.add_argument("--engine", choices=ENGINES, default="local")
     p.add_argument("--workers", type=positive_int, help="local processes (default min(CPUs, 8); 1 = in this process)")
     p.add_argument("--chunk", type=positive_int, default=4, help="images per task (default 4)")
