@@ -248,3 +248,22 @@ def test_progress_bar(camrot_data: Path, capsys) -> None:
     assert "check" in err and "2/2" in err
     assert main(["check", str(camrot_data / "kitti"), "--transforms", "1"]) == 0   # not a terminal: no bar
     assert "2/2" not in capsys.readouterr().err
+
+
+def test_bound_hit_asks_the_geometry() -> None:
+    """The clamp count comes from geometry.canvas (no second transform); oracle: the unclamped transform's size."""
+    import camrot
+    from camrot.cli.check import bound_hit
+    from camrot.policy import RandomCameraRotation
+
+    cam = camrot.Camera.from_fxfycxcy(500.0, 500.0, 300.0, 230.0, 640, 480)
+    hits = 0
+    for yaw, pitch, roll in [(0, 0, 0), (10, 5, 5), (35, 0, 0), (40, 30, 10), (0, 50, 0)]:
+        p = RandomCameraRotation.Params(True, yaw, pitch, roll, False)
+        for bound in (1.0, 1.2, 1.5, 3.0):
+            big = camrot.rotation(cam, yaw, pitch, roll, max_canvas=1e6).dst
+            clamped = camrot.rotation(cam, yaw, pitch, roll, max_canvas=bound, on_overflow="clamp").dst
+            expect = (clamped.width, clamped.height) != (big.width, big.height)
+            assert bound_hit(cam, p, bound) == expect, (yaw, pitch, roll, bound)
+            hits += expect
+    assert 0 < hits < 20
