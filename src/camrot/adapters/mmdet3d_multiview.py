@@ -11,8 +11,9 @@ Each camera turns about its own optical centre (the camera-only mode: points, Li
 ``lidar2ego``, ``ego2global`` and the BEV augmentation matrices do not change). Written back
 (lists in the order of ``results['images']``, which is the order LoadMultiViewImageFromFiles used):
 
-- ``img``; ``cam2img`` (K' in the shape it had); ``lidar2cam`` (``R4 @ lidar2cam``); ``lidar2img``
-  (``K'4 @ lidar2cam'``) and ``cam2lidar`` (``cam2lidar @ R4^T``) when present;
+- ``img``; ``cam2img`` (K' in the shape it had); ``lidar2cam`` (``R4 @ lidar2cam``); ``lidar2img``, one
+  ``K'4 @ lidar2cam'`` per camera (the dataset leaves only its default camera's matrix there, which
+  would be stale); ``cam2lidar`` (``cam2lidar @ R4^T``) when present;
 - ``results['images'][cam]``: ``cam2img``, ``lidar2cam``, ``cam2ego`` (``cam2ego @ R4^T``), ``lidar2img``
   — each transformed on its own, never derived from another;
 - ``results['cam_instances'][cam]`` (when present): ``bbox_3d``, ``bbox``, ``center_2d``, ``depth``
@@ -179,9 +180,8 @@ class MultiViewCameraRotation3D(BaseTransform):
             if "instances" in o and not t.is_identity:
                 results["cam_instances"][name] = _arrays_to_instances(o["instances"], results["cam_instances"][name])
         results["images"] = new_images
-        lidar2img = [new_images[n]["lidar2img"] for n in names]
-        if isinstance(results.get("lidar2img"), (list, tuple)) or "lidar2img" not in results:
-            results["lidar2img"] = lidar2img
+        # one per camera (the dataset put only its default camera's there, which would now be stale)
+        results["lidar2img"] = [new_images[n]["lidar2img"] for n in names]
         h, w = next(iter(sizes))[::-1]
         results["img_shape"] = (h, w)
         if "pad_shape" in results:
