@@ -80,7 +80,7 @@ def _dist_to_segments(p: np.ndarray, segs: np.ndarray) -> np.ndarray:
 
 
 def test_demo_writes_files(demo_out: Path) -> None:
-    for name in ("grid_kitti.png", "grid_indoor.png", "depth_grid.png", "naive_vs_3drot.png"):
+    for name in ("grid_kitti.png", "grid_indoor.png", "depth_grid.png", "naive_vs_3drot.png", "fisheye_kitti.png"):
         img = _rgb(demo_out / name)
         assert img.shape[0] > 200 and img.shape[1] > 400 and img.std() > 10, name
     import imageio.v3 as iio

@@ -6,6 +6,8 @@ Writes to ``--out`` (default ./camrot-demo/):
 - ``depth_grid.png``: Figure 2, RGB / colour-mapped depth (one fixed range) / valid mask per view.
 - ``sweep.gif`` (+ ``sweep.mp4`` with imageio-ffmpeg): yaw, then pitch, then roll sweep smoothly, boxes follow.
 - ``naive_vs_3drot.png``: a naive 2D similarity warp vs 3DRot, with the label reprojection error in px.
+- ``fisheye_kitti.png`` (bundled sample): the KITTI frame as a fisheye, rotated, and rotated + rectified
+  to a pinhole in one warp (docs/camera_models.md).
 - ``demo.json``: every panel's angles, destination camera and the pixel mapping of the drawing (for tests).
 """
 from __future__ import annotations
@@ -361,6 +363,12 @@ def run(args: argparse.Namespace) -> int:
         img, m = figure1(s, args)
         written.append(_write_png(out / name, img))
         meta["files"][name] = {"scene": s.name, "panels": m}
+    if "kitti" in scenes:  # camera models: the KITTI frame as a fisheye, rotated, then rotated + rectified
+        from ..viz.models import fisheye_figure
+        k = scenes["kitti"]
+        img, m = fisheye_figure(k.image, k.cam, k.corners, args.yaw, args.pitch, args.roll)
+        written.append(_write_png(out / "fisheye_kitti.png", img))
+        meta["files"]["fisheye_kitti.png"] = {"scene": k.name, **m}
     if depth_scene is not None:
         img, m = figure2(depth_scene, args)
         written.append(_write_png(out / "depth_grid.png", img))
