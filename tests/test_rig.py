@@ -89,7 +89,7 @@ def test_points_land_where_H_moves_them(sample, turned):
             okw = _inside(uvw, zw, *Tn.dst_size)
             wrong = np.abs(c0[okw] - _bilinear(b["image"], uvw[okw])).mean()
             assert wrong > 4 * diff, (name, diff, wrong)
-            assert diff < 6.0, (name, diff)
+            assert diff < 1.5, (name, diff)
         else:
             assert diff == 0.0
 
@@ -238,7 +238,7 @@ def test_lidar_depth_maps_agree_with_warp_depth(sample, turned):
         assert both.sum() > 1000
         rel = np.abs(warped[both] - d1[both]) / d1[both]
         # nearest resampling moves a point by < 1 px, so most pixels hold the same LiDAR point
-        assert np.median(rel) < 1e-4 and np.mean(rel < 1e-3) > 0.9, (np.median(rel), np.mean(rel < 1e-3))
+        assert np.median(rel) < 1e-4 and np.mean(rel < 1e-3) > 0.98, (np.median(rel), np.mean(rel < 1e-3))
         assert d1.dtype == np.float32 and d1.shape == (Tn.dst.height, Tn.dst.width)
 
 
