@@ -279,6 +279,7 @@ class RigTransform:
             raise ValueError(f"the sample's cameras {sorted(cams)} are not the rig's {sorted(self.names)}")
         src = Rig.from_sample(sample, like=self.src)
         boxes = sample.get("boxes_3d")
+        lidar_cuboids = lidar_boxes_to_cuboids(boxes) if boxes is not None and len(np.asarray(boxes)) else None
         objects = sample.get("objects") or {}
         points = sample.get("points")
         if depth_from_points and points is None:
@@ -290,8 +291,8 @@ class RigTransform:
             if not T.src.isclose(c.camera, 1e-9):
                 raise ValueError(f"camera {name!r}: key 'K' / 'image' do not match the rig transform's camera "
                                  f"({c.camera} vs {T.src})")
-            out_cams[name] = _apply_camera(name, T, cams[name], c, boxes, objects, box_mode, error_tol,
-                                           points if depth_from_points else None, valid_mask, options)
+            out_cams[name] = _apply_camera(name, T, cams[name], c, boxes, lidar_cuboids, objects, box_mode,
+                                           error_tol, points if depth_from_points else None, valid_mask, options)
         out["cameras"] = out_cams
         out["rig_transform"] = self
         return out
@@ -306,7 +307,7 @@ def _copy(v: Any) -> Any:
 
 
 def _apply_camera(name: str, T: CameraTransform, d: Mapping[str, Any], c: RigCamera, boxes: Any,
-                  objects: Mapping[str, Any], box_mode: BoxMode, error_tol: float, points: Any,
+                  lidar_cuboids: Any, objects: Mapping[str, Any], box_mode: BoxMode, error_tol: float, points: Any,
                   valid_mask: bool, options: Mapping[str, Any]) -> dict:
     if T.is_identity:
         out = {k: _copy(v) for k, v in d.items()}
@@ -336,7 +337,8 @@ def _apply_camera(name: str, T: CameraTransform, d: Mapping[str, Any], c: RigCam
         if d.get("instances") is not None:
             out["instances"] = camera_labels(T, d["instances"], boxes=boxes,
                                              lidar2cam=c.extrinsics.get("lidar2cam"), objects=objects,
-                                             box_mode=box_mode, error_tol=error_tol, camera=name)
+                                             box_mode=box_mode, error_tol=error_tol, camera=name,
+                                             lidar_cuboids=lidar_cuboids)
     if points is not None:
         if "lidar2cam" not in c.extrinsics:
             raise ValueError(f"camera {name!r}: depth from points needs key 'lidar2cam'")
@@ -391,7 +393,8 @@ def _may_see(T: CameraTransform, c: np.ndarray, r: np.ndarray) -> np.ndarray:
 
 def camera_labels(T: CameraTransform, instances: Mapping[str, Any], boxes: Any = None, lidar2cam: Any = None,
                   objects: Mapping[str, Any] | None = None, box_mode: BoxMode = "keep_yaw",
-                  error_tol: float = 1e-6, camera: str = "camera") -> dict:
+                  error_tol: float = 1e-6, camera: str = "camera",
+                  lidar_cuboids: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> dict:
     """One camera's labels after its turn T (the camera-frame boxes, 2D boxes, centres and depths).
 
     Args:
@@ -406,6 +409,7 @@ def camera_labels(T: CameraTransform, instances: Mapping[str, Any], boxes: Any =
         objects: per-object arrays (M, ...) of the LiDAR boxes, for the fields of entering objects.
         box_mode: yaw-only fit of the turned boxes (``keep_yaw``, ``refit``, ``error``; geometry.yaw).
         error_tol: corner error [m] that ``box_mode='error'`` tolerates.
+        lidar_cuboids: ``geometry.rig.lidar_boxes_to_cuboids(boxes)`` when already computed (one per sample).
 
     Returns:
         the new per-object arrays: ``bbox_3d`` (yaw-only fit), ``R``, ``center``, ``size`` (the
@@ -435,7 +439,7 @@ def camera_labels(T: CameraTransform, instances: Mapping[str, Any], boxes: Any =
 
     # objects that may enter: LiDAR boxes not among this camera's instances
     if boxes is not None and lidar2cam is not None and len(np.asarray(boxes)):
-        RL, cL, sL = lidar_boxes_to_cuboids(boxes)
+        RL, cL, sL = lidar_cuboids if lidar_cuboids is not None else lidar_boxes_to_cuboids(boxes)
         RL, cL = transform_cuboids(lidar2cam, RL, cL)      # old camera frame
         if n and (idx < 0).any():
             dist = np.linalg.norm(c0[idx < 0, None] - cL[None], axis=-1)

@@ -14,6 +14,7 @@ sensors fire at different times (on the nuScenes sample ``lidar2cam`` and
 from __future__ import annotations
 
 import re
+from functools import lru_cache
 from typing import Any, Literal
 
 import numpy as np
@@ -52,6 +53,7 @@ _TO_CAM = re.compile(r"^[a-z0-9_]+2(cam|camera)$")
 _FROM_CAM = re.compile(r"^(cam|camera)2(?!img$|image$)[a-z0-9_]+$")
 
 
+@lru_cache(maxsize=1024)
 def extrinsic_direction(key: str) -> Direction | None:
     """How a sample key names an extrinsic: ``<frame>2cam`` / ``<frame>2camera`` -> 'to_camera',
     ``cam2<frame>`` / ``camera2<frame>`` -> 'from_camera' (``cam2img`` is intrinsics), else None."""
