@@ -12,6 +12,7 @@ from camrot.geometry.homography import apply_homography
 from camrot.geometry.models import DoubleSphere, KannalaBrandt, Pinhole, RadialPoly, RadTan, Unified
 from camrot.model_transform import ModelTransform, axial_focal, model_rotation, rectify
 from render import Scene, render_rays
+from test_render_oracle import _interior  # valid pixels away from the border and occlusion edges
 
 W, H = 320, 240
 CX, CY = 162.0, 118.0
@@ -45,20 +46,6 @@ def sources(scene):
     return out
 
 
-def _interior(valid: np.ndarray, z_true: np.ndarray) -> np.ndarray:
-    """Valid pixels away from the footprint border and from depth discontinuities."""
-    v = cv2.erode(valid.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
-    zl = np.log(np.maximum(np.abs(z_true), 1e-3))
-    edge = np.zeros_like(v)
-    for ax in (0, 1):
-        g = np.abs(np.diff(zl, axis=ax)) > 0.02
-        pad = [(0, 0), (0, 0)]
-        pad[ax] = (0, 1)
-        edge |= np.pad(g, pad) | np.pad(g, [(p[1], p[0]) for p in pad])
-    edge = cv2.dilate(edge.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
-    return v & ~edge & (z_true != 0)
-
-
 def _truth(scene, T):
     rays, ok = T.dst.grid_rays()
     return render_rays(scene, rays, T.R, ok & T.valid_mask())
@@ -73,7 +60,7 @@ def test_warp_matches_direct_render(scene, sources, name, canvas):
     T = model_rotation(MODELS[name], **ANGLES, canvas=canvas)
     assert type(T.dst) is type(MODELS[name]) and T.dst.params == MODELS[name].params
     img_t, z_t, rng_t = _truth(scene, T)
-    m = _interior(T.valid_mask(), z_t)
+    m = _interior(T, z_t)
     assert m.mean() > 0.1
     err = np.abs(T.warp_image(img) - img_t)[m] * 255
     assert np.median(err) < 1.0, np.median(err)
@@ -94,7 +81,7 @@ def test_depth_value_rule_is_needed(scene, sources, name):
     img, z, rng = sources[name]
     T = model_rotation(MODELS[name], yaw=25, canvas="same")
     _, z_t, _ = _truth(scene, T)
-    m = _interior(T.valid_mask(), z_t)
+    m = _interior(T, z_t)
     raw = T.warp_range(z)  # nearest, no update
     assert np.median(np.abs(raw[m] - z_t[m]) / np.abs(z_t[m])) > 1e-2
     assert np.median(np.abs(T.warp_depth(z)[m] - z_t[m]) / np.abs(z_t[m])) < 1e-3
@@ -190,7 +177,7 @@ def test_rotate_and_rectify_in_one_warp(scene):
     rays, ok = kb.grid_rays()
     img, _, _ = render_rays(scene, rays, np.eye(3), ok)
     truth, z_t, _ = _truth(scene, T)
-    m = _interior(T.valid_mask(), z_t)
+    m = _interior(T, z_t)
     assert m.mean() > 0.3
     assert np.median(np.abs(T.warp_image(img) - truth)[m] * 255) < 1.0
 
@@ -334,7 +321,7 @@ def test_normals_and_pointmaps(scene, sources):
     Pw = T.warp_pointmap(P.astype(np.float32))
     rays_t, okt = T.dst.grid_rays()
     _, z_t, rng_t = render_rays(scene, rays_t, T.R, okt & v)
-    m = _interior(v, z_t)
+    m = _interior(T, z_t)
     truth = rays_t * rng_t[..., None]
     assert np.median(np.linalg.norm(Pw[m] - truth[m], axis=-1) / rng_t[m]) < 4e-3
 

@@ -26,7 +26,6 @@ from .geometry.canvas import _bound, centred_intrinsics
 from .geometry.cuboids import EDGES, clip_boxes, clip_segments_near, cuboid_corners
 from .geometry.dense import update_depth, update_disparity, update_normals, update_points
 from .geometry.models import CameraModel, Pinhole, as_model, largest_centred_rect, rotated_extent
-from .geometry.rotations import camera_rotation
 from .geometry.mirrors import FREE_AXIS
 from .transform import CameraTransform, _padding, _points, _stack, rotation
 
@@ -449,13 +448,7 @@ def model_rotation(model: CameraModel | Camera, yaw: float = 0.0, pitch: float =
         T = rotation(src.camera, yaw, pitch, roll, canvas=canvas, max_canvas=max_canvas,  # type: ignore[arg-type]
                      on_overflow=on_overflow, R=R)  # type: ignore[arg-type]
         return ModelTransform(T.R, src, T.dst)
-    if R is None:
-        for name, v in (("yaw", yaw), ("pitch", pitch), ("roll", roll)):
-            if not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
-                raise ValueError(f"{name} must be a finite angle in degrees, got {v!r}")
-        A = camera_rotation(float(yaw), float(pitch), float(roll))
-    else:
-        A = _as_matrix("R", R, (3, 3))
+    A = rotation(src.camera, yaw, pitch, roll, canvas="same", R=R).R  # the angles' (or R's) checks and matrix
     if isinstance(canvas, (CameraModel, Camera)):
         dst = as_model(canvas)
     elif canvas == "same":

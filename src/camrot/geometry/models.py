@@ -390,7 +390,11 @@ class _ThetaModel(CameraModel):
     def _df(self, t: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
-    def _post_init(self) -> None:
+    def _init_theta(self, K: Any, width: int, height: int, k: tuple, check_image: bool) -> None:
+        self._init_affine(K, width, height)
+        object.__setattr__(self, "_check", bool(check_image))
+        for n, v in zip(self.param_names, k):
+            object.__setattr__(self, n, _coeff(n, v))
         fold = radial_fold(self._df, math.pi)
         if fold is not None and fold <= 1e-9:
             raise ValueError(f"{type(self).__name__} coefficients {self.params} give a radius that does not "
@@ -449,11 +453,7 @@ class KannalaBrandt(_ThetaModel):
 
     def __init__(self, K: Any, width: int, height: int, k1: float = 0.0, k2: float = 0.0, k3: float = 0.0,
                  k4: float = 0.0, *, check_image: bool = True) -> None:
-        self._init_affine(K, width, height)
-        object.__setattr__(self, "_check", bool(check_image))
-        for n, v in dict(k1=k1, k2=k2, k3=k3, k4=k4).items():
-            object.__setattr__(self, n, _coeff(n, v))
-        self._post_init()
+        self._init_theta(K, width, height, (k1, k2, k3, k4), check_image)
 
     def _f(self, t: np.ndarray) -> np.ndarray:
         t2 = t * t
@@ -476,13 +476,9 @@ class RadialPoly(_ThetaModel):
 
     def __init__(self, K: Any, width: int, height: int, k1: float = 1.0, k2: float = 0.0, k3: float = 0.0,
                  k4: float = 0.0, *, check_image: bool = True) -> None:
-        self._init_affine(K, width, height)
-        object.__setattr__(self, "_check", bool(check_image))
-        for n, v in dict(k1=k1, k2=k2, k3=k3, k4=k4).items():
-            object.__setattr__(self, n, _coeff(n, v))
-        if self.k1 <= 0:
-            raise ValueError(f"RadialPoly needs k1 > 0 (pixels per radian at the axis), got k1={self.k1}")
-        self._post_init()
+        if _coeff("k1", k1) <= 0:
+            raise ValueError(f"RadialPoly needs k1 > 0 (pixels per radian at the axis), got k1={k1}")
+        self._init_theta(K, width, height, (k1, k2, k3, k4), check_image)
 
     def _f(self, t: np.ndarray) -> np.ndarray:
         return t * (self.k1 + t * (self.k2 + t * (self.k3 + t * self.k4)))
