@@ -418,3 +418,36 @@ def test_kitti_fisheye_figure():
     from camrot.viz.models import kitti_fisheye_figure
     fig, meta = kitti_fisheye_figure()
     assert fig.ndim == 3 and fig.shape[1] > 3 * 720 and meta["rectified"].startswith("Pinhole")
+
+
+def test_random_model_policy():
+    from camrot.model_policy import RandomModelRotation
+    m = MODELS["unified"]
+    aug = RandomModelRotation(yaw=20, pitch=10, roll=10, seed=3, canvas="same")
+    rng = np.random.default_rng(5)
+    sample = {"image": rng.integers(0, 255, (H, W, 3), dtype=np.uint8), "camera_model": m,
+              "points": rng.normal(size=(4, 3))}
+    out = aug(sample, key=7)
+    T = out["transform"]
+    p = aug.base.sample_params(aug.base.rng_for(7))
+    ref = model_rotation(m, p.yaw, p.pitch, p.roll, canvas="same")
+    assert np.allclose(T.R, ref.R) and out["camera_model"] == ref.dst
+    assert np.array_equal(out["image"], ref.warp_image(sample["image"]))
+    assert np.allclose(out["points"], sample["points"] @ ref.R.T)
+    with pytest.raises(ValueError, match="camera_model"):
+        aug({"image": sample["image"]})
+    # rotation + rectification as a policy
+    rect = RandomModelRotation(yaw=5, seed=0, canvas="same", output="pinhole", focal=150.0)(sample)
+    assert isinstance(rect["camera_model"], Pinhole)
+
+
+def test_policy_mirror_of_a_symmetric_model_is_fliplr():
+    from camrot.model_policy import RandomModelRotation
+    kb = KannalaBrandt(np.array([[110.0, 0, (W - 1) / 2], [0, 110.0, CY], [0, 0, 1]]), W, H, k1=0.05, k2=-0.01)
+    img = np.random.default_rng(6).integers(0, 255, (H, W, 3), dtype=np.uint8)
+    out = RandomModelRotation(p=0.0, mirror=1.0, seed=1)({"image": img, "camera_model": kb})
+    assert out["transform"].is_mirror
+    v = out["valid_mask"]
+    assert v.mean() > 0.95 and np.array_equal(out["image"][v], np.fliplr(img)[v])
+    Rn = out["transform"].apply_cuboids(np.eye(3)[None], np.array([[0.2, 0.1, 4.0]]), np.ones((1, 3)))[0]
+    assert np.linalg.det(Rn[0]) == pytest.approx(1.0)

@@ -27,6 +27,7 @@ from .geometry.cuboids import EDGES, clip_boxes, clip_segments_near, cuboid_corn
 from .geometry.dense import update_depth, update_disparity, update_normals, update_points
 from .geometry.models import CameraModel, Pinhole, as_model, largest_centred_rect, rotated_extent
 from .geometry.mirrors import FREE_AXIS
+from .targets import register_target
 from .transform import CameraTransform, _padding, _points, _stack, rotation
 
 ModelCanvas = Literal["expand", "same", "valid"]
@@ -106,6 +107,14 @@ def ray_map(src: CameraModel, dst: CameraModel, R: np.ndarray) -> rmb.RayMap:
         while len(_CACHE) > _CACHE_SIZE[0]:
             _CACHE.popitem(last=False)
     return rm
+
+
+@register_target("camera_model")
+def _camera_model(T: Any, model: Any) -> dict:
+    """Sample key ``camera_model``: the destination camera model (camera-model transforms only)."""
+    if not isinstance(getattr(T, "dst", None), CameraModel):
+        raise TypeError("the 'camera_model' key needs a camera-model transform (camrot.model_transform)")
+    return {"camera_model": T.dst}
 
 
 class ModelTransform:
