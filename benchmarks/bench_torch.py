@@ -1,21 +1,24 @@
 """Speed of the batched torch backend against baselines measured in the same run (medians).
 
-    python benchmarks/bench_torch.py [--device cpu|cuda] [--batch 1 16] [--reps 15] [--json out.json]
+    python benchmarks/bench_torch.py [--device cpu|cuda] [--batch 1 4 16 64] [--sizes 640x480 ...]
+                                     [--threads 1] [--reps 15] [--json out.json]
 
-Workload: 640x480 RGB float32 images + float32 z-depth, per-sample K, the Omni3D preset
-(yaw 10, pitch 5, roll 5, mirror 0.5, p=1 so every sample rotates), canvas 'same'.
+Workload: RGB float32 images + float32 z-depth, per-sample K, the Omni3D preset (yaw 10, pitch 5,
+roll 5, mirror 0.5, p=1 so every sample rotates), canvas 'same'.
 
 - camrot: the full policy ``RandomCameraRotation.forward`` (angle sampling, transform build,
   sampling grid, bilinear image, nearest depth with the z' = z / w update, valid mask).
   All candidates cycle through the same 4 drawn transforms (the policy is re-seeded per call),
   since grid_sample's speed depends on the warp (mirrors read rows backwards).
 - grid_sample: a bare ``F.grid_sample`` of the image (bilinear) and of the depth (nearest) with a
-  precomputed grid (the least any warper must do); also the image alone, for reference.
+  precomputed grid (the least any warper must do).
 - kornia: ``kornia.geometry.warp_perspective`` of the image (bilinear) and the depth (nearest)
-  with the same homographies (no depth value update).
+  with the same homographies (no depth value update). kornia is in the ``bench`` extra; without
+  it its rows say so.
 
-Each timed repetition runs the candidates interleaved, so load drift hits them alike. Prints
-ms per batch and the ratios; targets (CPU): camrot / grid_sample <= 1.3, kornia / camrot >= 3.
+Each timed repetition runs the candidates interleaved, so load drift hits them alike. Prints one
+table: ms per batch, each ratio with its goal (CPU, 640x480, B=1 and B=16: camrot / grid_sample
+<= 1.3 and <= 1.15, kornia / camrot >= 3), images/s, then a batch-size and an image-size sweep.
 """
 from __future__ import annotations
 
@@ -34,12 +37,14 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 import camrot.torch as ct  # noqa: E402
 
 try:
+    import kornia
     from kornia.geometry.transform import warp_perspective
 except ImportError:  # pragma: no cover
-    warp_perspective = None
+    kornia, warp_perspective = None, None
 
 
 N_DRAWS = 4  # distinct transforms every candidate cycles through
+GOALS = {1: (1.3, 3.0), 16: (1.15, 3.0)}  # B -> (camrot / grid_sample <=, kornia / camrot >=) at 640x480 on CPU
 
 
 def _sync(device: torch.device) -> None:
@@ -47,7 +52,7 @@ def _sync(device: torch.device) -> None:
         torch.cuda.synchronize()
 
 
-def interleaved(fns: dict[str, Callable[[], object]], reps: int, device: torch.device, warmup: int = 3) -> dict:
+def interleaved(fns: dict[str, Callable[[], object]], reps: int, device: torch.device, warmup: int = 2) -> dict:
     for _ in range(warmup):
         for f in fns.values():
             f()
@@ -79,20 +84,21 @@ def make_batch(B: int, device: torch.device, h: int = 480, w: int = 640,
 
 
 def bench(B: int, device: torch.device, reps: int, compile_: bool = False,
-          image_dtype: torch.dtype = torch.float32) -> dict:
-    batch = make_batch(B, device, image_dtype=image_dtype)
-    aug = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, p=1.0, mirror=0.5, seed=0)
+          image_dtype: torch.dtype = torch.float32, size: tuple[int, int] = (640, 480)) -> dict:
+    """Time the candidates for a batch of B images of ``size`` = (W, H); returns ms and ratios."""
+    w, h = size
+    batch = make_batch(B, device, h, w, image_dtype=image_dtype)
+    aug = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, p=1.0, mirror=0.5, canvas="same", seed=0)
     img, depth = batch["image"], batch["depth"]
-    hw = tuple(img.shape[-2:])
     # every candidate cycles through the same N_DRAWS transforms (grid_sample's speed depends on the warp):
     # call k of the policy draws with generator seed k % N_DRAWS, the baselines use that draw's grid / H
     seeds = [torch.Generator(device=device).manual_seed(j) for j in range(N_DRAWS)]
     gens = [g.get_state() for g in seeds]
-    Ts = [aug.sample_transform(batch["K"], hw, generator=g) for g in seeds]
+    Ts = [aug.sample_transform(batch["K"], (w, h), generator=g) for g in seeds]
     grids32 = [T.grid().clone() for T in Ts]
     grids = [g.to(img.dtype) for g in grids32]  # a half image batch gets a half grid (grid_sample needs one dtype)
     Hs = [T.H.to(torch.float32).clone() for T in Ts]
-    step = {"camrot": 0, "bare": 0, "bare_image": 0, "kornia": 0}
+    step = {"camrot": 0, "grid_sample": 0, "kornia": 0}
 
     def nxt(name: str) -> int:
         k = step[name] % N_DRAWS
@@ -107,71 +113,100 @@ def bench(B: int, device: torch.device, reps: int, compile_: bool = False,
         return out["image"], out["depth"], out["valid_mask"]
 
     def bare():
-        k = nxt("bare")
+        k = nxt("grid_sample")
         return (F.grid_sample(img, grids[k], mode="bilinear", padding_mode="zeros", align_corners=False),
                 F.grid_sample(depth, grids32[k], mode="nearest", padding_mode="zeros", align_corners=False))
 
-    def bare_image():
-        return F.grid_sample(img, grids[nxt("bare_image")], mode="bilinear", padding_mode="zeros",
-                             align_corners=False)
+    def kornia_warp():
+        k = nxt("kornia")
+        return (warp_perspective(img, Hs[k], (h, w), mode="bilinear", align_corners=False),
+                warp_perspective(depth, Hs[k], (h, w), mode="nearest", align_corners=False))
 
-    if warp_perspective is not None:
-        def kornia_warp():
-            k = nxt("kornia")
-            return (warp_perspective(img, Hs[k], hw, mode="bilinear", align_corners=False),
-                    warp_perspective(depth, Hs[k], hw, mode="nearest", align_corners=False))
-
-    fns = {"camrot": camrot_full, "grid_sample": bare, "grid_sample_image": bare_image}
+    fns = {"camrot": camrot_full, "grid_sample": bare}
+    note = None if warp_perspective is not None else "kornia not installed (pip install 'camrot[bench]')"
     if warp_perspective is not None:
         try:
             kornia_warp()
             fns["kornia"] = kornia_warp
         except RuntimeError as e:  # e.g. kornia's float16 path on the CPU
-            print(f"       (kornia baseline skipped for {img.dtype} on {device}: {str(e)[:80]})")
+            note = f"kornia failed for {img.dtype} on {device}: {str(e)[:60]}"
     if compile_:
         fns["camrot_compiled"] = torch.compile(camrot_full, dynamic=False)
     ms, cpu_ms = interleaved(fns, reps, device)
-    res = {"B": B, "device": str(device), "ms": ms, "cpu_ms": cpu_ms,
-           "cpu_camrot_vs_grid_sample": cpu_ms["camrot"] / cpu_ms["grid_sample"],
-           "cpu_kornia_vs_camrot_speedup": cpu_ms.get("kornia", float("nan")) / cpu_ms["camrot"],
-           "camrot_vs_grid_sample": ms["camrot"] / ms["grid_sample"],
-           "camrot_vs_grid_sample_image_only": ms["camrot"] / ms["grid_sample_image"],
-           "images_per_s": B / ms["camrot"] * 1e3}
+    res = {"B": B, "size": [w, h], "device": str(device), "ms": ms, "cpu_ms": cpu_ms,
+           "camrot_vs_grid_sample": ms["camrot"] / ms["grid_sample"], "images_per_s": B / ms["camrot"] * 1e3,
+           "cpu_camrot_vs_grid_sample": cpu_ms["camrot"] / cpu_ms["grid_sample"], "kornia_note": note}
     if "kornia" in ms:
         res["kornia_vs_camrot_speedup"] = ms["kornia"] / ms["camrot"]
+        res["cpu_kornia_vs_camrot_speedup"] = cpu_ms["kornia"] / cpu_ms["camrot"]
         res["kornia_images_per_s"] = B / ms["kornia"] * 1e3
     if "camrot_compiled" in ms:
         res["compiled_images_per_s"] = B / ms["camrot_compiled"] * 1e3
     return res
 
 
+def _goal(r: dict, device: torch.device) -> tuple[float, float] | None:
+    return GOALS.get(r["B"]) if device.type == "cpu" and tuple(r["size"]) == (640, 480) else None
+
+
+def row(r: dict, device: torch.device, clock: str = "wall") -> str:
+    """One table line: sizes, times, ratios with their goals (and whether they are met), by the
+    wall clock or by this process's CPU time (steadier when other jobs share the cores)."""
+    g = _goal(r, device)
+    pre, ms = ("", r["ms"]) if clock == "wall" else ("cpu_", r["cpu_ms"])
+    ratio = r[pre + "camrot_vs_grid_sample"]
+    goal1 = f"<= {g[0]:.2f} {'ok' if ratio <= g[0] else 'MISSED'}" if g else "-"
+    if "kornia_vs_camrot_speedup" in r:
+        k = r[pre + "kornia_vs_camrot_speedup"]
+        kornia_ms, kcol = f"{ms['kornia']:9.2f}", f"{k:6.2f}x"
+        goal2 = f">= {g[1]:.0f}x {'ok' if k >= g[1] else 'MISSED'}" if g else "-"
+    else:
+        kornia_ms, kcol, goal2 = f"{'n/a':>9s}", f"{'n/a':>7s}", r["kornia_note"] or "-"
+    return (f"{clock:5s}{r['B']:4d} {r['size'][0]:5d}x{r['size'][1]:<5d}{ms['camrot']:9.2f} {ms['grid_sample']:9.2f} "
+            f"{kornia_ms}   {ratio:5.2f}  {goal1:14s} {kcol}  {goal2:14s} {B_per_s(r, ms):8.0f}")
+
+
+def B_per_s(r: dict, ms: dict) -> float:
+    return r["B"] / ms["camrot"] * 1e3
+
+
+HEADER = (f"{'clock':5s}{'B':>4s} {'size':11s}{'camrot':>9s} {'grid_smp':>9s} {'kornia':>9s}   "
+          f"{'camrot/grid_sample':<21s}{'kornia/camrot':<23s}{'img/s':>8s}\n" + "-" * 105)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", default="cpu")
-    ap.add_argument("--batch", type=int, nargs="+", default=[1, 16])
+    ap.add_argument("--batch", type=int, nargs="+", default=[1, 4, 16, 64])
+    ap.add_argument("--sizes", nargs="*", default=["1242x375", "1920x1080"],
+                    help="image-size sweep at B=1 besides 640x480 (WxH)")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (CPU)")
     ap.add_argument("--reps", type=int, default=15)
     ap.add_argument("--compile", action="store_true", help="also time torch.compile of the full policy")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     device = torch.device(a.device)
+    if device.type == "cpu":
+        torch.set_num_threads(a.threads)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"torch {torch.__version__}, device {device}, threads {torch.get_num_threads()}, "
-          f"kornia {'yes' if warp_perspective is not None else 'not installed'}, load average {load:.1f} "
-          f"on {os.cpu_count()} CPUs")
+          f"kornia {kornia.__version__ if kornia is not None else 'not installed'}, load average {load:.1f} "
+          f"on {os.cpu_count()} CPUs; ms per batch, medians of {a.reps} interleaved runs (fewer for B >= 32); clock 'cpu': this process's CPU time")
+    print(HEADER)
     results = []
     for B in a.batch:
-        r = bench(B, device, a.reps, a.compile)
+        r = bench(B, device, a.reps if B < 32 else max(5, a.reps // 3), a.compile)
         results.append(r)
-        ms = "  ".join(f"{k} {v:.2f} ms" for k, v in r["ms"].items())
-        print(f"B={B:3d}  {ms}")
-        line = (f"       camrot/grid_sample = {r['camrot_vs_grid_sample']:.2f}x (target <= 1.3; image-only baseline "
-                f"{r['camrot_vs_grid_sample_image_only']:.2f}x)")
-        if "kornia_vs_camrot_speedup" in r:
-            line += f"   kornia/camrot = {r['kornia_vs_camrot_speedup']:.2f}x faster (target >= 3)"
-        print(line + f"   {r['images_per_s']:.0f} images/s")
-        if device.type == "cpu":  # process CPU time: robust when other jobs share the cores
-            print(f"       CPU time: camrot/grid_sample = {r['cpu_camrot_vs_grid_sample']:.2f}x   "
-                  f"kornia/camrot = {r['cpu_kornia_vs_camrot_speedup']:.2f}x")
+        print(row(r, device), flush=True)
+        if device.type == "cpu":
+            print(row(r, device, "cpu"), flush=True)
+    for s in a.sizes:
+        w, h = (int(v) for v in s.lower().split("x"))
+        r = bench(1, device, a.reps, size=(w, h))
+        results.append(r)
+        print(row(r, device), flush=True)
+        if device.type == "cpu":
+            print(row(r, device, "cpu"), flush=True)
     if a.json:
         with open(a.json, "w") as f:
             json.dump(results, f, indent=1)

@@ -1,6 +1,6 @@
-"""GPU check of camrot.torch: parity with the numpy/OpenCV reference, then throughput. About 1-3 minutes.
+"""GPU check of camrot.torch: parity with the numpy/OpenCV reference, then ratios and throughput. Under 3 minutes.
 
-    python3 benchmarks/gpu_check.py [--quick] [--no-compile] [--out DIR]
+    python3 benchmarks/gpu_check.py [--quick] [--no-compile] [--budget S] [--out DIR] [--device cpu]
 
 Self-contained: it puts ``<repo>/src`` on ``sys.path`` (camrot need not be installed), needs
 torch with CUDA, numpy and opencv-python-headless (all in the lent machines' image), and
@@ -14,9 +14,15 @@ exits non-zero if any check fails. Steps:
 2. the real-frame parity tests (tests/test_torch_parity.py, test_torch_cuda.py,
    test_torch_grad.py) with ``CAMROT_TEST_DEVICE=cuda``, on the frames in ``tests/data``
    (or ``$CAMROT_TEST_DATA``).
-3. throughput at B=64, 640x480, RGB + depth (benchmarks/bench_torch.py): the full policy vs a
-   bare grid_sample and vs kornia.geometry.warp_perspective (if kornia imports; carry its wheels
-   to install it there), images/s, and torch.compile of the policy unless ``--no-compile``.
+3. the ratios of benchmarks/bench_torch.py on the device (RGB + depth, 640x480, B = 1, 16, 64):
+   the full policy vs a bare grid_sample and vs kornia.geometry.warp_perspective (if kornia
+   imports; carry its wheels to install it there), with their CPU goals for reference.
+4. samples/s at B=64, 640x480, *including* the host-to-device transfer of a pinned uint8 batch,
+   next to the same transfer + a bare grid_sample.
+5. torch.compile of the policy in a subprocess limited to what is left of ``--budget`` (170 s),
+   unless ``--no-compile``.
+
+``--device cpu`` runs every step on the CPU with small batches (a dry run of the script).
 
 Prints a summary table; with ``--out DIR`` also writes DIR/gpu_check.json.
 """
@@ -92,12 +98,12 @@ def parity_synthetic(device: str) -> str:
     h, w = imgs[0].shape[:2]
     worst = {"loc_px": 0.0, "img_u8": 0, "depth_same_frac": 1.0, "label64": 0.0, "label32": 0.0}
     k3 = np.ones((3, 3), np.uint8)
-    for canvas in ("same", (500, 700)):
+    for canvas in ("same", (700, 500)):
         K = torch.tensor(np.stack(Ks), device=device)
         y, p, r = (torch.tensor([a[i] for a in angles], dtype=torch.float64, device=device) for i in range(3))
         m = torch.tensor([a[3] for a in angles], device=device)
-        T = ct.rotation(K, (h, w), y, p, r, mirror=m, canvas=canvas)
-        hd, wd = T.dst_size
+        T = ct.rotation(K, (w, h), y, p, r, mirror=m, canvas=canvas)
+        wd, hd = T.dst_size
         img_t = torch.from_numpy(np.stack(imgs)).permute(0, 3, 1, 2).contiguous().to(device)
         out = T.warp_image(img_t).permute(0, 2, 3, 1).cpu().numpy()
         dep = T.warp_depth(torch.from_numpy(np.stack(depths)).to(device)).cpu().numpy()
@@ -107,7 +113,7 @@ def parity_synthetic(device: str) -> str:
         g = T.grid(torch.float32).double().cpu().numpy()
         X = np.random.default_rng(1).normal(size=(50, 3)) + [0, 0, 4]
         X64 = T.apply_points(torch.tensor(np.stack([X] * len(Ks)), device=device)).cpu().numpy()
-        T32 = ct.rotation(K.float(), (h, w), y.float(), p.float(), r.float(), mirror=m, canvas=canvas)
+        T32 = ct.rotation(K.float(), (w, h), y.float(), p.float(), r.float(), mirror=m, canvas=canvas)
         X32 = T32.apply_points(torch.tensor(np.stack([X] * len(Ks)), dtype=torch.float32, device=device)).cpu().numpy()
         for b, (Kb, (yy, pp, rr, mm)) in enumerate(zip(Ks, angles)):
             cam = camrot.Camera(Kb, w, h)
@@ -146,28 +152,17 @@ def parity_synthetic(device: str) -> str:
         assert o.dtype == dt and (o.float() - ref).abs().max() <= tol, dt
     yaw = torch.tensor([3.0, -2.0, 1.0, 4.0], device=device, requires_grad=True)
     xi = x.clone().requires_grad_()
-    o = ct.rotation(K.float(), (h, w), yaw=yaw, mirror=m).warp_image(xi)
+    o = ct.rotation(K.float(), (w, h), yaw=yaw, mirror=m).warp_image(xi)
     (o * torch.rand_like(o)).sum().backward()
     assert xi.grad.abs().sum() > 0 and yaw.grad.abs().min() > 0
     return msg + "; fp16/bf16 ok; grads reach image and angles"
 
 
-def find_data() -> Path | None:
-    for c in (os.environ.get("CAMROT_TEST_DATA"), REPO / "tests" / "data"):
-        if c and (Path(c) / "nyu").is_dir():
-            return Path(c)
-    return None
-
-
-@step("parity: real-frame pytest suites with CAMROT_TEST_DEVICE=cuda")
-def parity_pytest(timeout: float) -> str:
-    data = find_data()
-    if data is None:
-        return "SKIPPED: no test data found (tests/data or $CAMROT_TEST_DATA)"
-    env = dict(os.environ, CAMROT_TEST_DEVICE="cuda", CAMROT_TEST_DATA=str(data),
+@step("parity: real-frame pytest suites with CAMROT_TEST_DEVICE")
+def parity_pytest(device: str, timeout: float, suites: list[str]) -> str:
+    env = dict(os.environ, CAMROT_TEST_DEVICE=device,
                PYTHONPATH=os.pathsep.join([str(REPO / "src"), os.environ.get("PYTHONPATH", "")]))
-    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-x",
-           "tests/test_torch_parity.py", "tests/test_torch_cuda.py", "tests/test_torch_grad.py"]
+    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-x", *suites]
     r = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout)
     tail = (r.stdout + r.stderr).strip().splitlines()
     print("\n".join(tail[-25:]))
@@ -176,46 +171,105 @@ def parity_pytest(timeout: float) -> str:
     return tail[-1] if tail else "ok"
 
 
-@step("throughput: B=64 (CUDA), 640x480, RGB + depth")
-def throughput(device: str, reps: int, compile_: bool, out: dict, compile_timeout: float = 75) -> str:
+@step("ratios: policy vs bare grid_sample and vs kornia (RGB + depth, 640x480)")
+def ratios(device: str, batches: list[int], reps: int, out: dict) -> str:
     import torch
 
     import bench_torch
-    B = 64 if device == "cuda" else 2
-    res = bench_torch.bench(B, torch.device(device), reps, compile_=False)
-    msg = (f"camrot {res['images_per_s']:.0f} img/s ({res['ms']['camrot']:.2f} ms), "
-           f"bare grid_sample x{res['camrot_vs_grid_sample']:.2f}")
-    if "kornia_vs_camrot_speedup" in res:
-        msg += f", kornia {res['kornia_images_per_s']:.0f} img/s (camrot {res['kornia_vs_camrot_speedup']:.2f}x faster)"
-    else:
-        msg += ", kornia not installed"
-    half = bench_torch.bench(B, torch.device(device), reps, compile_=False, image_dtype=torch.float16)
-    msg += f", fp16 images {half['images_per_s']:.0f} img/s"
-    if compile_:  # in a subprocess with a time limit: compilation time is not bounded otherwise
-        js = Path(out.get("dir") or tempfile.mkdtemp()).resolve() / "bench_compiled.json"
-        cmd = [sys.executable, str(REPO / "benchmarks" / "bench_torch.py"), "--device", device, "--batch", str(B),
-               "--reps", str(reps), "--compile", "--json", str(js)]
-        try:
-            subprocess.run(cmd, cwd=REPO, timeout=compile_timeout, capture_output=True, text=True, check=True)
-            rc = json.loads(js.read_text())[0]
-            res["compiled_images_per_s"] = rc.get("compiled_images_per_s")
-            msg += (f", torch.compile {rc['compiled_images_per_s']:.0f} img/s vs eager {rc['images_per_s']:.0f} "
-                    "in that run")
-        except subprocess.TimeoutExpired:
-            msg += f", torch.compile skipped (over {compile_timeout:.0f} s)"
-        except (subprocess.CalledProcessError, OSError, ValueError, KeyError) as e:
-            err = getattr(e, "stderr", "") or str(e)
-            msg += f", torch.compile failed ({err.strip().splitlines()[-1][:120] if err.strip() else type(e).__name__})"
-    out["throughput"] = {"float32": res, "float16": half}
-    return msg
+    dev = torch.device(device)
+    print(bench_torch.HEADER)
+    rows = []
+    for B in batches:
+        r = bench_torch.bench(B, dev, reps if B < 32 else max(3, reps // 2))
+        rows.append(r)
+        print(bench_torch.row(r, dev), flush=True)
+    out["ratios"] = rows
+    return "; ".join(f"B={r['B']}: x{r['camrot_vs_grid_sample']:.2f} of grid_sample, "
+                     + (f"kornia/camrot {r['kornia_vs_camrot_speedup']:.2f}x" if "kornia_vs_camrot_speedup" in r
+                        else str(r["kornia_note"])) for r in rows)
+
+
+def _host_batch(B: int, h: int = 480, w: int = 640):
+    """A DataLoader-like host batch: uint8 RGB, float32 depth, float32 K (pinned when CUDA is there)."""
+    import torch
+
+    import bench_torch
+    b = bench_torch.make_batch(B, torch.device("cpu"), h, w)
+    b["image"] = (b["image"] * 255).to(torch.uint8)
+    if torch.cuda.is_available():
+        b = {k: v.pin_memory() for k, v in b.items()}
+    return b
+
+
+@step("throughput: B=64 samples/s at 640x480 including host-to-device transfer")
+def throughput(device: str, B: int, reps: int, out: dict) -> str:
+    """Host uint8 batch -> device, /255, the full policy (bilinear RGB, depth with its update, valid
+    mask), synchronised; against the same transfer + a bare grid_sample of image and depth."""
+    import statistics
+
+    import torch
+    import torch.nn.functional as F
+
+    import camrot.torch as ct
+    dev = torch.device(device)
+    host = _host_batch(B)
+    aug = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, p=1.0, mirror=0.5, canvas="same", seed=0)
+    grid = aug.sample_transform(host["K"].to(dev), (640, 480)).grid().clone()
+    sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
+
+    def upload() -> dict:
+        b = {k: v.to(dev, non_blocking=True) for k, v in host.items()}
+        b["image"] = b["image"].float().div_(255)
+        return b
+
+    def policy():
+        out_, _ = aug(upload())
+        return out_["image"]
+
+    def bare():
+        b = upload()
+        return (F.grid_sample(b["image"], grid, align_corners=False),
+                F.grid_sample(b["depth"], grid, mode="nearest", align_corners=False))
+
+    times: dict[str, list[float]] = {"policy": [], "bare": []}
+    for k, f in (("policy", policy), ("bare", bare)):
+        f()
+    for _ in range(reps):
+        for k, f in (("policy", policy), ("bare", bare)):
+            sync()
+            t = time.perf_counter()
+            f()
+            sync()
+            times[k].append(time.perf_counter() - t)
+    ms = {k: statistics.median(v) * 1e3 for k, v in times.items()}
+    out["throughput"] = {"B": B, "ms": ms, "samples_per_s": B / ms["policy"] * 1e3,
+                         "bare_samples_per_s": B / ms["bare"] * 1e3}
+    return (f"B={B}: policy {B / ms['policy'] * 1e3:.0f} samples/s ({ms['policy']:.2f} ms per batch incl. transfer), "
+            f"transfer + bare grid_sample {B / ms['bare'] * 1e3:.0f} samples/s (x{ms['policy'] / ms['bare']:.2f})")
+
+
+@step("torch.compile of the policy (time-limited subprocess)")
+def compiled(device: str, B: int, reps: int, out: dict, timeout: float) -> str:
+    if timeout < 15:
+        return f"SKIPPED: {timeout:.0f} s left of the time budget"
+    js = Path(out.get("dir") or tempfile.mkdtemp()).resolve() / "bench_compiled.json"
+    cmd = [sys.executable, str(REPO / "benchmarks" / "bench_torch.py"), "--device", device, "--batch", str(B),
+           "--sizes", "--reps", str(reps), "--compile", "--json", str(js)]
+    try:
+        subprocess.run(cmd, cwd=REPO, timeout=timeout, capture_output=True, text=True, check=True)
+    except subprocess.TimeoutExpired:
+        return f"SKIPPED: compilation over {timeout:.0f} s"
+    rc = json.loads(js.read_text())[0]
+    return f"torch.compile {rc['compiled_images_per_s']:.0f} img/s vs eager {rc['images_per_s']:.0f} in that run"
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--device", default="cuda", help="'cpu': a dry run of every step (small batches)")
     ap.add_argument("--quick", action="store_true", help="fewer benchmark repetitions")
     ap.add_argument("--no-compile", action="store_true")
+    ap.add_argument("--budget", type=float, default=170.0, help="seconds for the whole script")
     ap.add_argument("--out", default=os.environ.get("OUT"))
-    ap.add_argument("--device", default="cuda", help=argparse.SUPPRESS)  # 'cpu': dry run of this script
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
     try:
@@ -226,26 +280,32 @@ def main(argv: list[str] | None = None) -> int:
     print(f"torch {torch.__version__}, CUDA available: {torch.cuda.is_available()}")
     dev = a.device
     if dev == "cuda" and not torch.cuda.is_available():
-        print("[FAIL] no CUDA device: this script checks the GPU path (CPU CI runs the pytest suites)")
+        print("[FAIL] no CUDA device (use --device cpu for a dry run of this script)")
         return 2
-    name = torch.cuda.get_device_name(0) if dev == "cuda" else "cpu (dry run)"
+    name = torch.cuda.get_device_name(0) if dev == "cuda" else f"cpu (dry run, {torch.get_num_threads()} threads)"
     print(f"device: {name}")
     out: dict = {"torch": torch.__version__, "device": name}
-    parity_synthetic(dev)
-    if dev == "cuda":
-        parity_pytest(timeout=100)
     if a.out:
         Path(a.out).mkdir(parents=True, exist_ok=True)
         out["dir"] = a.out
-    throughput(dev, 10 if a.quick else 25, not a.no_compile, out,
-               compile_timeout=max(10.0, 160 - (time.perf_counter() - t0)))
+    gpu = dev == "cuda"
+    if not gpu:
+        torch.set_num_threads(1)
+    reps = (5 if a.quick else 15) if gpu else 3
+    parity_synthetic(dev)
+    suites = ["tests/test_torch_parity.py", "tests/test_torch_cuda.py", "tests/test_torch_grad.py"]
+    parity_pytest(dev, max(20.0, min(100.0, a.budget - 70 - (time.perf_counter() - t0))),
+                  suites if gpu else suites[1:2])  # the CPU dry run: the short suite only
+    ratios(dev, [1, 16, 64] if gpu else [1, 2], reps, out)
+    throughput(dev, 64 if gpu else 2, reps, out)
+    if not a.no_compile:
+        compiled(dev, 64 if gpu else 1, reps, out, timeout=a.budget - (time.perf_counter() - t0) - 5)
     print("\n== summary ==")
-    for name, ok, msg in RESULTS:
-        print(f"{'PASS' if ok else 'FAIL'}  {name}: {msg}")
+    for step_name, ok, msg in RESULTS:
+        print(f"{'PASS' if ok else 'FAIL'}  {step_name}: {msg}")
     print(f"total {time.perf_counter() - t0:.0f} s")
     out["results"] = [{"step": n, "ok": ok, "message": m} for n, ok, m in RESULTS]
     if a.out:
-        Path(a.out).mkdir(parents=True, exist_ok=True)
         (Path(a.out) / "gpu_check.json").write_text(json.dumps(out, indent=1, default=str))
     return 0 if all(ok for _, ok, _ in RESULTS) else 1
 
