@@ -20,7 +20,7 @@ import numpy as np
 
 from bench_core import median_ms  # noqa: E402 (benchmarks/ is on sys.path when run as a script)
 from camrot.io.nuscenes import load_sample
-from camrot.rig import RandomRigRotation, Rig, RigTransform, camera_labels
+from camrot.rig import RandomRigRotation, Rig, camera_labels
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "nuscenes_demo"
 
@@ -38,10 +38,9 @@ def main() -> None:
     T = aug.sample_transform(rig, key=0)
     imgs = {n: sample["cameras"][n]["image"] for n in rig.names}
 
-    def raw():
-        for n, t in T.transforms.items():
-            cv2.warpPerspective(imgs[n], np.asarray(t.H), t.dst_size, flags=cv2.INTER_LINEAR,
-                                borderMode=cv2.BORDER_CONSTANT)
+    def raw():  # keeps its six outputs, as a sample does (freed ones would be reused without page faults)
+        return [cv2.warpPerspective(imgs[n], np.asarray(t.H), t.dst_size, flags=cv2.INTER_LINEAR,
+                                    borderMode=cv2.BORDER_CONSTANT) for n, t in T.transforms.items()]
 
     def full():
         aug(sample, key=0)
@@ -67,29 +66,36 @@ def main() -> None:
                           objects=sample["objects"])
 
     def depth_maps():
-        RigTransform.apply(T, {k: v for k, v in sample.items()}, depth_from_points=True)
+        aug(sample, key=0, valid_mask=False, depth_from_points=True)
 
-    # interleave raw and rig runs to share the machine's noise
-    r_raw, r_full, r_lazy = [], [], []
-    for _ in range(3):
-        r_raw.append(median_ms(raw, args.repeats))
-        r_full.append(median_ms(full, args.repeats))
-        r_lazy.append(median_ms(full_nomask, args.repeats))
-    t_raw, t_full, t_lazy = (float(np.median(r)) for r in (r_raw, r_full, r_lazy))
+    # interleave raw and rig runs in every iteration, so both share the machine's load; the ratio is
+    # the median of the per-iteration ratios (robust to load that drifts during the run)
+    runs: dict = {"raw": [], "lazy": [], "full": [], "depth": []}
+    full_nomask()
+    full()
+    raw()
+    for _ in range(args.repeats * 3):
+        for k, fn in (("raw", raw), ("lazy", full_nomask), ("full", full), ("depth", depth_maps)):
+            t = time.perf_counter()
+            fn()
+            runs[k].append(time.perf_counter() - t)
+    r = {k: np.asarray(v) * 1e3 for k, v in runs.items()}
+    t_raw, t_lazy, t_full = (float(np.median(r[k])) for k in ("raw", "lazy", "full"))
+    q_lazy, q_full, q_depth = (float(np.median(r[k] / r["raw"])) for k in ("lazy", "full", "depth"))
     parts = {"draw + build 6 transforms + extrinsics": median_ms(build, args.repeats),
              "6 image warps (camrot)": median_ms(images, args.repeats),
              "6 valid masks": median_ms(masks, args.repeats),
              f"labels ({n_box} LiDAR boxes, entering/leaving rule)": median_ms(labels, args.repeats)}
-    t_depth = median_ms(depth_maps, max(3, args.repeats // 3))
     sizes = sorted({t.dst_size for t in T.transforms.values()})
     print(f"6 x 1600x900 RGB -> canvases {sizes[0]}..{sizes[-1]}, {n_pts} points, {n_box} boxes, 1 thread")
     print(f"six raw cv2.warpPerspective      {t_raw:8.1f} ms")
-    print(f"RandomRigRotation(sample, valid_mask=False) {t_lazy:8.1f} ms   ratio {t_lazy / t_raw:.3f}  [<= 1.30]")
-    print(f"RandomRigRotation(sample) (+ 6 valid masks) {t_full:8.1f} ms   ratio {t_full / t_raw:.3f}")
+    print(f"RandomRigRotation(sample, valid_mask=False) {t_lazy:8.1f} ms   ratio {q_lazy:.3f}  [<= 1.30]")
+    print(f"RandomRigRotation(sample) (+ 6 valid masks) {t_full:8.1f} ms   ratio {q_full:.3f}")
     print("breakdown (each measured alone):")
     for k, v in parts.items():
         print(f"  {k:<48s} {v:8.2f} ms")
-    print(f"with LiDAR depth maps (apply(depth_from_points=True)) {t_depth:8.1f} ms   ratio {t_depth / t_raw:.3f}")
+    print(f"valid_mask=False plus 6 LiDAR depth maps (depth_from_points=True) {float(np.median(r['depth'])):8.1f} ms   "
+          f"ratio {q_depth:.3f}")
 
 
 if __name__ == "__main__":
