@@ -269,7 +269,7 @@ class RigTransform:
         Per camera: ``image`` and every key of the single-camera targets table, ``K``, every
         extrinsic, ``lidar2img`` (``K'4 @ lidar2cam'``), ``instances`` (see :func:`camera_labels`),
         plus ``valid_mask`` (``valid_mask=False`` leaves it to ``out['cameras'][name]['transform'].valid_mask()``,
-        about a quarter of the cost of a 1600x900 warp) and ``transform``; with ``depth_from_points``
+        a quarter to a third of a 1600x900 warp each) and ``transform``; with ``depth_from_points``
         also ``lidar_depth``, the sparse depth map of ``sample['points']`` under the new ``lidar2img``. A camera whose
         transform is the identity is copied exactly. Sample-level keys pass through unchanged.
         The input is never mutated.
