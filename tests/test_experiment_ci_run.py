@@ -1,11 +1,13 @@
 """The CI-sized synthetic experiment: 2 seeds, depth, arms none / 2DRot / 3DRot (about 5 minutes on 2 cores).
 
 It trains the full-size runs of docs/experiments.md (1000 iterations each; fewer shrink the gain)
-and asserts the effects at about half of what the full experiment measured. Core env only:
-the numpy1 nox session skips this file.
+and asserts the effects at about half of what the full experiment measured. It runs where
+``CAMROT_EXPERIMENT=1`` (scripts/test.sh, hence CI, sets it): on a shared developer machine a
+plain ``pytest`` skips it. Core env only: the numpy1 nox session ignores this file.
 """
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -22,6 +24,8 @@ from experiments.synthetic_3drot.train import RunConfig  # noqa: E402
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("CAMROT_EXPERIMENT") != "1",
+                    reason="trains 6 runs (~5 min on 2 idle cores); set CAMROT_EXPERIMENT=1, as scripts/test.sh does")
 def test_3drot_beats_none_and_2drot_off_the_training_poses():
     configs = [RunConfig(task="depth", arm=a, seed=s) for s in (0, 1) for a in ("none", "2drot", "3drot")]
     runs = run_many(configs, jobs=2, verbose=False)
