@@ -419,8 +419,15 @@ def expand_model_canvas(src: CameraModel, out: CameraModel, R: np.ndarray, max_c
 
 
 def valid_model_canvas(src: CameraModel, out: CameraModel, R: np.ndarray) -> CameraModel:
-    """``out`` recentred on the largest-area centred canvas whose every pixel is valid (no padding)."""
-    big = expand_model_canvas(src, out, R, max_canvas=3.0, on_overflow="clamp")
+    """``out`` recentred on the largest-area centred canvas whose every pixel is valid (no padding).
+
+    Searched inside the ``expand`` canvas or, when ``out`` cannot hold the whole rotated field of
+    view (e.g. a wide fisheye rectified to a pinhole), inside a 3x-source canvas.
+    """
+    try:
+        big = expand_model_canvas(src, out, R, max_canvas=3.0, on_overflow="clamp")
+    except ValueError:
+        big = _centred(out, 3 * src.width, 3 * src.height)
     rm = build_ray_map(src, big, R)
     a, b = largest_centred_rect(rm.valid, big.K[0, 2], big.K[1, 2])
     w, h = int(math.floor(2 * a - 1)), int(math.floor(2 * b - 1))
