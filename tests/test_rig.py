@@ -425,3 +425,16 @@ def test_outputs_pickle(turned):
     back = pickle.loads(pickle.dumps(out))
     np.testing.assert_array_equal(back["cameras"]["CAM_FRONT"]["lidar2cam"], out["cameras"]["CAM_FRONT"]["lidar2cam"])
     assert back["rig_transform"].names == out["rig_transform"].names
+
+
+def test_stored_lidar_depth_is_warped(sample, turned):
+    # a sample that already carries LiDAR depth maps: they follow by warp_depth, never stale
+    T, out = turned
+    with_maps = RigTransform(Rig.from_sample(sample)).apply(sample, depth_from_points=True)
+    moved = T.apply({**with_maps, "cameras": {n: {k: v for k, v in d.items() if k not in ("valid_mask", "transform")}
+                                              for n, d in with_maps["cameras"].items()}})
+    for name in ANGLES:
+        got, fresh = moved["cameras"][name]["lidar_depth"], out["cameras"][name]["lidar_depth"]
+        assert got.shape == fresh.shape
+        both = (got > 0) & (fresh > 0)
+        assert both.sum() > 1000 and np.mean(np.abs(got[both] - fresh[both]) < 1e-3 * fresh[both]) > 0.98

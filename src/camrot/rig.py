@@ -334,6 +334,11 @@ def _apply_camera(name: str, T: CameraTransform, d: Mapping[str, Any], c: RigCam
             if k in d:
                 out[k] = (projection_matrix(T.dst.K, out["lidar2cam"]) if "lidar2cam" in c.extrinsics
                           else turn_projection(T.H, _check_projection(name, k, d[k])))
+        if d.get("lidar_depth") is not None and points is None:  # a sparse z map: warp_depth keeps it exact
+            try:
+                out["lidar_depth"] = T.warp_depth(d["lidar_depth"])
+            except (TypeError, ValueError) as e:
+                raise type(e)(f"camera {name!r}: key 'lidar_depth': {e}") from None
         if d.get("instances") is not None:
             out["instances"] = camera_labels(T, d["instances"], boxes=boxes,
                                              lidar2cam=c.extrinsics.get("lidar2cam"), objects=objects,
