@@ -52,3 +52,26 @@ def test_batch_needs_one_size():
         BatchedModelTransform([model_rotation(KB, yaw=5), model_rotation(KB, yaw=25)])
     with pytest.raises(TypeError):
         BatchedModelTransform([])
+
+
+def test_batch_dict_through_the_targets_table():
+    import camrot
+    Ts = _batch(DS)
+    bt = BatchedModelTransform(Ts)
+    rng = np.random.default_rng(1)
+    X = torch.from_numpy(rng.normal(size=(2, 5, 3)))
+    kp = torch.from_numpy(np.c_[rng.uniform(20, 140, 6), rng.uniform(20, 100, 6)].reshape(2, 3, 2))
+    cub = {"R": torch.eye(3, dtype=torch.float64).expand(2, 1, 3, 3).clone(),
+           "center": torch.tensor([[[0.2, 0.3, 4.0]], [[-0.5, 0.1, 3.0]]], dtype=torch.float64),
+           "size": torch.ones(2, 1, 3, dtype=torch.float64)}
+    out = camrot.targets.apply(bt, {"image": torch.rand(2, 3, H, W), "points": X, "keypoints": kp, "cuboids": cub,
+                                    "K": torch.from_numpy(np.stack([DS.K, DS.K]))})
+    for b, T in enumerate(Ts):
+        assert np.allclose(out["points"][b].numpy(), T.apply_points(X[b].numpy()))
+        uv, vis = T.apply_pixels(kp[b].numpy())
+        assert np.allclose(out["keypoints"][b].numpy(), uv, equal_nan=True)
+        assert np.array_equal(out["keypoints_visible"][b].numpy(), vis)
+        Rn, c, s = T.apply_cuboids(cub["R"][b].numpy(), cub["center"][b].numpy(), cub["size"][b].numpy())
+        assert np.allclose(out["cuboids"]["center"][b].numpy(), c)
+        assert np.allclose(out["cuboids"]["box2d"][b].numpy(), T.boxes2d_from_cuboids(Rn, c, s)[0])
+        assert np.allclose(out["K"][b].numpy(), T.dst.K)

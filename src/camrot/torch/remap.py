@@ -15,6 +15,7 @@ import torch
 from ..geometry.dense import update_depth, update_disparity
 from ..model_transform import ModelTransform
 from .sampling import GridSampler, dense_input, pixel_grid
+from .transform import BatchedCameraTransform
 
 
 class BatchedModelTransform:
@@ -24,7 +25,11 @@ class BatchedModelTransform:
         transforms: one ModelTransform per sample (or one, used for a batch of one).
         device: where the grids live (the batch's device).
     Methods mirror the core's: ``warp_image``, ``warp_mask``, ``warp_segmentation``, ``warp_depth``,
-    ``warp_disparity``, ``warp_range``, ``valid_mask``; inputs are (B, C, H, W) or (B, H, W).
+    ``warp_disparity``, ``warp_range``, ``valid_mask`` on (B, C, H, W) or (B, H, W) maps; the exact
+    3D targets (``apply_points``, ``apply_cuboids``, ``apply_corners``, ``apply_extrinsics``,
+    ``apply_gravity``) are :class:`~camrot.torch.BatchedCameraTransform`'s; ``apply_pixels`` and
+    ``boxes2d_from_cuboids`` run each sample's core transform (float64) and return tensors.
+    So :func:`camrot.targets.apply` serves a batch dict.
     """
 
     def __init__(self, transforms: ModelTransform | Sequence[ModelTransform], device: Any = "cpu") -> None:
@@ -41,6 +46,9 @@ class BatchedModelTransform:
         uv = torch.from_numpy(np.stack([np.stack([m.map_x, m.map_y], -1) for m in maps])).to(self.device)
         ok = torch.from_numpy(np.stack([m.valid for m in maps])).to(self.device)
         self._sampler = GridSampler(pixel_grid(uv, self.src_size, ok), self.src_size, valid=ok)
+        stack = lambda xs: torch.from_numpy(np.stack(xs)).to(self.device)  # noqa: E731
+        self._linear = BatchedCameraTransform(stack([T.R for T in Ts]), stack([T.src.K for T in Ts]),
+                                              stack([T.dst.K for T in Ts]), self.src_size, self.dst_size)
         w = torch.from_numpy(np.stack([m.w for m in maps])).to(self.device)[:, None]
         self._w_ok = torch.isfinite(w)
         self._w = torch.where(self._w_ok, w, torch.ones_like(w))
@@ -97,3 +105,42 @@ class BatchedModelTransform:
     def warp_disparity(self, disparity: torch.Tensor, fill: float = 0) -> torch.Tensor:
         """Disparity / inverse z-depth: nearest, then ``d' = d w``."""
         return self._valued("disparity", disparity, update_disparity, fill)
+
+    # -- exact 3D targets (from R alone) and per-sample pixel targets --------------------
+    @property
+    def K(self) -> torch.Tensor:
+        """(B, 3, 3) float64 affine parts of the destination models."""
+        return self._linear.K
+
+    def apply_points(self, X: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        return self._linear.apply_points(X, mask)
+
+    def apply_cuboids(self, *args: Any, **kw: Any) -> Any:
+        return self._linear.apply_cuboids(*args, **kw)
+
+    def apply_corners(self, *args: Any, **kw: Any) -> Any:
+        return self._linear.apply_corners(*args, **kw)
+
+    def apply_extrinsics(self, R_wc: torch.Tensor, t_wc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self._linear.apply_extrinsics(R_wc, t_wc)
+
+    def apply_gravity(self, g: torch.Tensor) -> torch.Tensor:
+        return self._linear.apply_gravity(g)
+
+    def _per_sample(self, fn: Any, *xs: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        if any(x.shape[0] != len(self) for x in xs):
+            raise ValueError(f"batched inputs must have {len(self)} rows, got {[tuple(x.shape) for x in xs]}")
+        outs = [fn(T, *(x[b].detach().cpu().numpy() for x in xs)) for b, T in enumerate(self.transforms)]
+        return tuple(torch.from_numpy(np.stack(o)).to(self.device) for o in zip(*outs))
+
+    def apply_pixels(self, uv: torch.Tensor, mask: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Pixels (B, N, 2): each sample's unproject, rotate, project (float64) -> (uv' (B, N, 2), visible (B, N))."""
+        uv2, vis = self._per_sample(lambda T, p: T.apply_pixels(p), uv)
+        if mask is not None:
+            vis = vis & mask.to(torch.bool)
+        return uv2.to(uv.dtype) if uv.is_floating_point() else uv2, vis
+
+    def boxes2d_from_cuboids(self, R_obj: torch.Tensor, center: torch.Tensor, size: torch.Tensor,
+                             near: float = 0.05, clip: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+        """2D boxes (B, N, 4) of destination-frame cuboids, from densely sampled edges (the core's rule)."""
+        return self._per_sample(lambda T, r, c, s: T.boxes2d_from_cuboids(r, c, s, near, clip), R_obj, center, size)
