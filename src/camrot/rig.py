@@ -42,7 +42,7 @@ from .targets import apply as apply_targets
 from .transform import CameraTransform, identity, rotation
 
 __all__ = ["RigCamera", "Rig", "RigTransform", "RandomRigRotation", "rig_rotation", "camera_labels",
-           "LABEL_RULE", "MATCH_TOL"]
+           "moved_pixel_depth", "LABEL_RULE", "MATCH_TOL"]
 
 #: The one rule for objects leaving or entering a camera's view (docs/multiview.md).
 LABEL_RULE = ("an object is labelled in a camera iff its centre is in front of that camera (depth > 0) and the "

@@ -39,7 +39,7 @@ from ..geometry.cuboids import clip_boxes
 from ..geometry.rig import (intrinsics4, lidar_boxes_to_cuboids, matrix_to_quaternion, projection_matrix,
                             quaternion_to_matrix, transform_cuboids, transform_points)
 from ..geometry.yaw import yaw_only_fit_camera
-from ..rig import MATCH_TOL, RandomRigRotation, Rig, RigTransform, moved_pixel_depth
+from ..rig import MATCH_TOL, RandomRigRotation, Rig, RigTransform, camera_labels, moved_pixel_depth
 
 __all__ = ["bevfusion", "petr", "bevdet", "RECORD_KEY"]
 
@@ -210,8 +210,6 @@ def petr(results: Mapping[str, Any], aug: RigTransform | RandomRigRotation, key:
 
 def _petr_view(T: Any, view: Mapping[str, Any], K: np.ndarray, lidar2cam: np.ndarray, boxes3d: Any,
                labels3d: Any, name: str) -> dict:
-    from ..rig import camera_labels
-
     lens = {k: len(np.asarray(v)) for k, v in view.items()}
     if len(set(lens.values())) > 1:
         raise ValueError(f"petr: camera {name!r}: per-view label lengths disagree: {lens}")
