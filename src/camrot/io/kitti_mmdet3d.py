@@ -21,7 +21,6 @@ All values are plain Python lists / floats / ints, so the pkl loads with numpy 1
 """
 from __future__ import annotations
 
-import argparse
 import pickle
 from pathlib import Path
 from typing import Any, Sequence
@@ -159,17 +158,3 @@ def convert(root: PathLike, out: PathLike | None = None, indices: Sequence[str] 
         atomic_write(out, pickle.dumps(infos, protocol=4))
     return infos
 
-
-def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description="KITTI object frames -> mmdet3d 1.x info pkl")
-    ap.add_argument("root", help="KITTI split folder with calib/, image_2/, label_2/, velodyne/")
-    ap.add_argument("out", help="output .pkl")
-    ap.add_argument("--ids", nargs="*", default=None, help="frame ids (default: all)")
-    a = ap.parse_args(argv)
-    infos = convert(a.root, a.out, a.ids)
-    print(f"wrote {len(infos['data_list'])} frames to {a.out}")
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())
