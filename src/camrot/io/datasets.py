@@ -7,7 +7,7 @@ Omni3D through :mod:`camrot.io.omni3d` and NYU through :mod:`camrot.io.nyu`.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +29,6 @@ class Sample:
     image: np.ndarray                       # RGB uint8 (H, W, 3)
     cam: Camera
     cuboids: dict[str, np.ndarray] | None = None   # R (N,3,3), center (N,3), size (N,3) extents x,y,z
-    names: list[str] = field(default_factory=list)
     box2d: np.ndarray | None = None         # (N, 4) annotated 2D boxes, if any
     box2d_kind: str = ""                    # "visible" (KITTI, tight on the visible object) or "projected"
     truncated: np.ndarray | None = None     # (N,) KITTI truncation
@@ -79,9 +78,8 @@ class KittiDataset:
         cub = f.cuboids_cam2()
         objs = f.real_objects()
         pts = f.lidar_in_cam2() if f.points is not None else None
-        return Sample(key, f.image, f.camera, cub, [o.type for o in objs],
-                      np.array([o.bbox for o in objs]).reshape(-1, 4), "visible",
-                      np.array([o.truncated for o in objs]), None, pts, None, f)
+        return Sample(key, f.image, f.camera, cub, box2d=np.array([o.bbox for o in objs]).reshape(-1, 4),
+                      box2d_kind="visible", truncated=np.array([o.truncated for o in objs]), points=pts, raw=f)
 
 
 # -- Omni3D JSON ------------------------------------------------------------------
@@ -148,8 +146,8 @@ class Omni3DSamples:
                 from .sunrgbd import upright_to_camera
                 pts = upright_to_camera(pts, np.asarray(rec["Rtilt"], float))
         return Sample(key, img, cam, dict(R=c["R"][v], center=c["center"][v], size=c["extent"][v]),
-                      [a.get("category_name", "") for a in anns], box2d, "projected", None,
-                      c["corners"][v] if has_corners else None, pts, None, rec)
+                      box2d=box2d, box2d_kind="projected", corners=c["corners"][v] if has_corners else None,
+                      points=pts, raw=rec)
 
 
 # -- NYU --------------------------------------------------------------------------
@@ -170,7 +168,7 @@ class NYUDataset:
     def load(self, key: str) -> Sample:
         i = self.by_key[key]
         f = nyu.load_frame(self.index, i)
-        return Sample(key, f.image, f.camera, None, [], None, "", None, None, None, f.depth, self.files[i])
+        return Sample(key, f.image, f.camera, depth=f.depth, raw=self.files[i])
 
 
 def detect_format(path: str | Path) -> str:
