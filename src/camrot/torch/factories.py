@@ -12,7 +12,7 @@ import torch
 
 from .._xp import like
 from ..geometry.camera import Camera, check_intrinsics
-from ..geometry.canvas import Overflow, centred_intrinsics, expand_canvas
+from ..geometry.canvas import DEFAULT_MAX_CANVAS, Overflow, centred_intrinsics, expand_canvas
 from ..geometry.mirrors import mirror_matrix, mirrored_intrinsics
 from ..geometry.rotations import camera_rotation
 from .transform import BatchedCameraTransform, geometry_dtype, on_host, size_wh
@@ -37,7 +37,7 @@ def _per_sample(name: str, x: Any, B: int, dtype: torch.dtype, device: torch.dev
     return t
 
 
-def expand_size(K: Any, A: Any, src_size: tuple[int, int], max_canvas: float = 3.0,
+def expand_size(K: Any, A: Any, src_size: tuple[int, int], max_canvas: float = DEFAULT_MAX_CANVAS,
                 on_overflow: Overflow = "error") -> tuple[int, int]:
     """Common canvas (W', H'): the core's ``expand`` canvas of every sample, the largest of each side (host sync)."""
     w, h = src_size
@@ -49,7 +49,8 @@ def expand_size(K: Any, A: Any, src_size: tuple[int, int], max_canvas: float = 3
 
 def rotation(K: torch.Tensor, image_size: Sequence[int], yaw: Any = 0.0, pitch: Any = 0.0, roll: Any = 0.0,
              mirror: Any = False, canvas: Canvas = "same", R: torch.Tensor | None = None, degrees: bool = True,
-             max_canvas: float = 3.0, on_overflow: Overflow = "error", validate: bool = True) -> BatchedCameraTransform:
+             max_canvas: float = DEFAULT_MAX_CANVAS, on_overflow: Overflow = "error",
+             validate: bool = True) -> BatchedCameraTransform:
     """Batched camera rotations (conventions.md: camera motion signs), each optionally followed by a horizontal mirror.
 
     Args:

@@ -7,14 +7,14 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..geometry.canvas import Overflow
+from ..geometry.canvas import DEFAULT_MAX_CANVAS, Overflow
 from ..geometry.mirrors import FREE_AXIS
 from ..geometry.sampling import check_interpolation
 from ..policy import AngleRange
 from ..policy import RandomCameraRotation as _CorePolicy
 from ..targets import apply
 from .factories import Canvas, rotation
-from .transform import BatchedCameraTransform, Interpolation
+from .transform import BatchedCameraTransform, Interpolation, size_wh
 
 
 class RandomCameraRotation(nn.Module):
@@ -51,22 +51,19 @@ class RandomCameraRotation(nn.Module):
 
     def __init__(self, yaw: AngleRange = 0.0, pitch: AngleRange = 0.0, roll: AngleRange = 0.0, p: float = 1.0,
                  mirror: float = 0.0, canvas: Canvas = "expand", interpolation: Interpolation = "bilinear",
-                 fill: float = 0.0, max_canvas: float = 3.0, on_overflow: Overflow = "error", free_axis: int = FREE_AXIS,
-                 chirality: str = "safe", seed: int | None = None) -> None:
+                 fill: float = 0.0, max_canvas: float = DEFAULT_MAX_CANVAS, on_overflow: Overflow = "error",
+                 free_axis: int = FREE_AXIS, chirality: str = "safe", seed: int | None = None) -> None:
         super().__init__()
-        core = _CorePolicy(yaw, pitch, roll, p, mirror)  # the core's checks of ranges and probabilities
+        # every shared parameter is checked by the core policy and read from its public attributes
+        core = _CorePolicy(yaw, pitch, roll, p, mirror, max_canvas=max_canvas, on_overflow=on_overflow,
+                           free_axis=free_axis, chirality=chirality, seed=seed)
         self.yaw, self.pitch, self.roll, self.p, self.mirror = core.yaw, core.pitch, core.roll, core.p, core.mirror
+        self.max_canvas, self.on_overflow, self.free_axis = core.max_canvas, core.on_overflow, core.free_axis
+        self.chirality, self.seed = core.chirality, core.seed
         if isinstance(canvas, str) and canvas not in ("same", "expand"):
             raise ValueError(f"canvas must be 'same', 'expand' or a (width, height) size, got {canvas!r}")
-        self.canvas = canvas if isinstance(canvas, str) else tuple(int(v) for v in canvas)
+        self.canvas = canvas if isinstance(canvas, str) else size_wh("canvas", canvas)
         self.interpolation, self.fill = check_interpolation(interpolation), float(fill)
-        self.max_canvas, self.on_overflow = max_canvas, on_overflow
-        if chirality not in ("safe", "naive"):
-            raise ValueError(f"chirality must be 'safe' or 'naive', got {chirality!r}")
-        self.free_axis, self.chirality = free_axis, chirality
-        if seed is not None and not isinstance(seed, int):
-            raise TypeError(f"seed must be an int or None, got {type(seed).__name__}")
-        self.seed = seed
         self._generators: dict[torch.device, torch.Generator] = {}
         self.last_transform: BatchedCameraTransform | None = None
 
