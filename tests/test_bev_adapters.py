@@ -149,11 +149,24 @@ def test_petr(sample):
                 assert np.abs(b - row).max(1).min() < 2e-3
 
 
+def test_streampetr_column_extrinsics(sample):
+    # StreamPETR keeps lidar2cam in column form (lidar2img = intrinsics @ extrinsics): detected and kept
+    res = {**_petr_results(sample), "extrinsics": [sample["cameras"][n]["lidar2cam"] for n in CAMERAS]}
+    T = _rig_T(sample)
+    out, ref = petr(res, T), petr(_petr_results(sample), T)
+    for i, n in enumerate(CAMERAS):
+        np.testing.assert_allclose(out["extrinsics"][i], ref["extrinsics"][i].T, atol=1e-12)
+        np.testing.assert_allclose(out["intrinsics"][i] @ out["extrinsics"][i], out["lidar2img"][i], atol=1e-9)
+        np.testing.assert_array_equal(out["centers2d"][i], ref["centers2d"][i])
+
+
 def test_petr_layout_errors(sample):
     res = _petr_results(sample)
     T = _rig_T(sample)
-    with pytest.raises(ValueError, match="CAM_FRONT.*'extrinsics' looks column-form"):
-        petr({**res, "extrinsics": [sample["cameras"][n]["lidar2cam"] for n in CAMERAS]}, T)
+    wrong = [m.copy() for m in res["lidar2img"]]
+    wrong[0][0, 3] += 5.0
+    with pytest.raises(ValueError, match="CAM_FRONT.*'lidar2img' is neither"):
+        petr({**res, "lidar2img": wrong}, T)
     short = [x.copy() for x in res["depths"]]
     short[3] = short[3][:-1]
     with pytest.raises(ValueError, match="CAM_BACK.*lengths disagree"):

@@ -15,8 +15,8 @@ BEVFusion     ``img`` (list of (H, W, 3) arrays or PIL images), ``camera_intrins
               ``img_aug_matrix`` must still be the identity (the rotation goes into the extrinsics,
               so it stays a pure pixel-space matrix for the resize / crop that come later);
               ``lidar_aug_matrix``, ``points``, ``gt_bboxes_3d`` unchanged.
-PETR          ``img``, ``intrinsics`` (4x4), ``extrinsics`` (PETR's ``lidar2cam_rt``: the *transpose*
-              of lidar2cam), ``lidar2img``; per view ``gt_bboxes`` (n, 4), ``centers2d`` (n, 2),
+PETR          ``img``, ``intrinsics`` (4x4), ``extrinsics`` (PETR / PETRv2 store ``lidar2cam.T``,
+              StreamPETR lidar2cam itself: ``lidar2img`` tells which, and the layout is kept), ``lidar2img``; per view ``gt_bboxes`` (n, 4), ``centers2d`` (n, 2),
               ``depths`` (n,), ``gt_labels`` (n,); ``gt_bboxes_3d`` (M, >=7, LiDAR frame, bottom
               centre, as mmdet3d 0.x's LiDARInstance3DBoxes.tensor) and ``gt_labels_3d`` unchanged.
 BEVDet        ``curr['cams'][cam]``: ``sensor2ego_rotation`` (quaternion w, x, y, z), ``sensor2ego_translation``,
@@ -152,13 +152,20 @@ def bevfusion(results: Mapping[str, Any], aug: RigTransform | RandomRigRotation,
 
 # -- PETR / StreamPETR ------------------------------------------------------------------------------
 
-def _petr_lidar2cam(layout: str, name: str, E: Any) -> np.ndarray:
-    """PETR's ``extrinsics`` (lidar2cam_rt, row-vector form) -> column-form lidar2cam (4, 4)."""
+def _petr_lidar2cam(layout: str, name: str, E: Any, K4: np.ndarray, P: Any) -> tuple[np.ndarray, bool]:
+    """``extrinsics`` -> (column-form lidar2cam (4, 4), transposed?). PETR / PETRv2 store
+    ``lidar2cam.T`` (``lidar2img = K4 @ E.T``); StreamPETR stores lidar2cam itself (``lidar2img = K4 @ E``).
+    The sample's own ``lidar2img`` tells which."""
     a = _mat(layout, name, "extrinsics", E)
-    if not np.allclose(a[:3, 3], 0.0) and np.allclose(a[3, :3], 0.0):
-        raise ValueError(f"{layout}: camera {name!r}: 'extrinsics' looks column-form (translation in the last "
-                         "column); PETR stores lidar2cam_rt = lidar2cam.T (translation in the last row)")
-    return a.T
+    P = _mat(layout, name, "lidar2img", P)
+    tol = 1e-6 * max(1.0, float(np.abs(P).max()))
+    column, transposed = np.allclose(K4 @ a, P, rtol=1e-6, atol=tol), np.allclose(K4 @ a.T, P, rtol=1e-6, atol=tol)
+    if column == transposed:
+        raise ValueError(f"{layout}: camera {name!r}: 'lidar2img' is neither intrinsics @ extrinsics (StreamPETR) "
+                         "nor intrinsics @ extrinsics.T (PETR); cannot tell the extrinsics' layout"
+                         if not column else f"{layout}: camera {name!r}: 'extrinsics' is symmetric; cannot tell "
+                         "its layout")
+    return (a.T if transposed else a), transposed
 
 
 def petr(results: Mapping[str, Any], aug: RigTransform | RandomRigRotation, key: int | None = None) -> dict:
@@ -183,16 +190,17 @@ def petr(results: Mapping[str, Any], aug: RigTransform | RandomRigRotation, key:
             b[:, 2] += b[:, 5] / 2  # bottom centre -> box centre
         boxes3d = b
     labels3d = results.get("gt_labels_3d")
-    cams, back, lidar2cam = {}, {}, {}
+    cams, back, lidar2cam, transposed = {}, {}, {}, {}
     for i, name in enumerate(names):
         img, back[name] = _image(layout, name, results["img"][i])
-        lidar2cam[name] = _petr_lidar2cam(layout, name, results["extrinsics"][i])
-        cams[name] = {"image": img, "K": _mat(layout, name, "intrinsics", results["intrinsics"][i])[:3, :3],
-                      "lidar2cam": lidar2cam[name]}
+        K4 = _mat(layout, name, "intrinsics", results["intrinsics"][i])
+        lidar2cam[name], transposed[name] = _petr_lidar2cam(layout, name, results["extrinsics"][i], K4,
+                                                            results["lidar2img"][i])
+        cams[name] = {"image": img, "K": K4[:3, :3], "lidar2cam": lidar2cam[name]}
     T, out_s = _turn(cams, aug, key)
     out = dict(results)
     out["img"], out["intrinsics"] = _images_and_intrinsics(out_s, back, names)
-    out["extrinsics"] = [out_s[n]["lidar2cam"].T for n in names]
+    out["extrinsics"] = [out_s[n]["lidar2cam"].T if transposed[n] else out_s[n]["lidar2cam"] for n in names]
     out["lidar2img"] = [projection_matrix(out_s[n]["K"], out_s[n]["lidar2cam"]) for n in names]
     if "img_shape" in results:
         out["img_shape"] = [out_s[n]["image"].shape[:2] for n in names]
