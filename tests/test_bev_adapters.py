@@ -71,6 +71,8 @@ def test_bevfusion(sample):
         np.testing.assert_allclose(out["camera2ego"][i], res["camera2ego"][i] @ R4.T, atol=1e-12)
         assert out["img"][i].shape[:2] == (T[n].dst.height, T[n].dst.width)
         assert out["camrot"][n]["applied"] == (n in ANGLES)
+    f32 = bevfusion({**res, "lidar2camera": [m.astype(np.float32) for m in res["lidar2camera"]]}, T)
+    assert all(m.dtype == np.float32 for m in f32["lidar2camera"]) and out["lidar2camera"][0].dtype == np.float64
     np.testing.assert_array_equal(out["lidar_aug_matrix"], np.eye(4))
     assert all(np.array_equal(a, np.eye(4)) for a in out["img_aug_matrix"])
     for k in before:

@@ -101,6 +101,12 @@ def _images_and_intrinsics(out_s: dict, back: dict, names: list[str]) -> tuple[l
     return [back[n](out_s[n]["image"]) for n in names], [intrinsics4(out_s[n]["K"]) for n in names]
 
 
+def _like(new: list, old: Sequence[Any]) -> list:
+    """The new per-camera matrices in the dtype the caller's had (BEVFusion keeps float32)."""
+    return [np.asarray(m, dtype=np.asarray(o).dtype if np.asarray(o).dtype.kind == "f" else np.float64)
+            for m, o in zip(new, old)]
+
+
 def _record(T: RigTransform) -> dict:
     return {n: dict(applied=not t.is_identity, R=t.R.copy(), H=t.H.copy(), K_src=t.src.K.copy(),
                     K_dst=t.dst.K.copy(), src_shape=(t.src.height, t.src.width),
@@ -139,11 +145,13 @@ def bevfusion(results: Mapping[str, Any], aug: RigTransform | RandomRigRotation,
                       "cam2ego": _mat(layout, name, "camera2ego", results["camera2ego"][i])}
     T, out_s = _turn(cams, aug, key)
     out = dict(results)
-    out["img"], out["camera_intrinsics"] = _images_and_intrinsics(out_s, back, names)
-    out["lidar2camera"] = [out_s[n]["lidar2cam"] for n in names]
-    out[c2l] = [out_s[n]["cam2lidar"] for n in names]
-    out["camera2ego"] = [out_s[n]["cam2ego"] for n in names]
-    out["lidar2image"] = [projection_matrix(out_s[n]["K"], out_s[n]["lidar2cam"]) for n in names]
+    out["img"], K4 = _images_and_intrinsics(out_s, back, names)
+    out["camera_intrinsics"] = _like(K4, results["camera_intrinsics"])
+    out["lidar2camera"] = _like([out_s[n]["lidar2cam"] for n in names], results["lidar2camera"])
+    out[c2l] = _like([out_s[n]["cam2lidar"] for n in names], results[c2l])
+    out["camera2ego"] = _like([out_s[n]["cam2ego"] for n in names], results["camera2ego"])
+    out["lidar2image"] = _like([projection_matrix(out_s[n]["K"], out_s[n]["lidar2cam"]) for n in names],
+                               results["lidar2image"])
     if "img_shape" in results:
         out["img_shape"] = [out_s[n]["image"].shape[:2] for n in names]
     out[RECORD_KEY] = _record(T)
@@ -199,9 +207,12 @@ def petr(results: Mapping[str, Any], aug: RigTransform | RandomRigRotation, key:
         cams[name] = {"image": img, "K": K4[:3, :3], "lidar2cam": lidar2cam[name]}
     T, out_s = _turn(cams, aug, key)
     out = dict(results)
-    out["img"], out["intrinsics"] = _images_and_intrinsics(out_s, back, names)
-    out["extrinsics"] = [out_s[n]["lidar2cam"].T if transposed[n] else out_s[n]["lidar2cam"] for n in names]
-    out["lidar2img"] = [projection_matrix(out_s[n]["K"], out_s[n]["lidar2cam"]) for n in names]
+    out["img"], K4 = _images_and_intrinsics(out_s, back, names)
+    out["intrinsics"] = _like(K4, results["intrinsics"])
+    out["extrinsics"] = _like([out_s[n]["lidar2cam"].T if transposed[n] else out_s[n]["lidar2cam"] for n in names],
+                              results["extrinsics"])
+    out["lidar2img"] = _like([projection_matrix(out_s[n]["K"], out_s[n]["lidar2cam"]) for n in names],
+                             results["lidar2img"])
     if "img_shape" in results:
         out["img_shape"] = [out_s[n]["image"].shape[:2] for n in names]
     if per_view:
