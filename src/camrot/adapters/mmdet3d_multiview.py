@@ -75,7 +75,8 @@ def _instances_to_arrays(items: list[dict]) -> dict[str, np.ndarray]:
     return out
 
 
-def _arrays_to_instances(a: dict[str, np.ndarray], template: list[dict]) -> list[dict]:
+def _arrays_to_instances(a: dict[str, np.ndarray]) -> list[dict]:
+    """camrot.rig.camera_labels' arrays -> mmdet3d ``cam_instances`` dicts (``camrot_entered`` marks new ones)."""
     out = []
     for i in range(len(a["depth"])):
         d = {"bbox_3d": a["bbox_3d"][i].tolist(), "bbox": a["bbox"][i].tolist(),
@@ -178,7 +179,7 @@ class MultiViewCameraRotation3D(BaseTransform):
             info["lidar2img"] = projection_matrix(o["K"], o["lidar2cam"])
             new_images[name] = info
             if "instances" in o and not t.is_identity:
-                results["cam_instances"][name] = _arrays_to_instances(o["instances"], results["cam_instances"][name])
+                results["cam_instances"][name] = _arrays_to_instances(o["instances"])
         results["images"] = new_images
         # one per camera (the dataset put only its default camera's there, which would now be stale)
         results["lidar2img"] = [new_images[n]["lidar2img"] for n in names]
