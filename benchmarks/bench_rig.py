@@ -7,7 +7,8 @@ labels), every camera turned (independent draws, canvas 'expand'). Prints
 
 and the same with the six valid masks materialised (the default). The rig call includes drawing,
 building the six transforms, every extrinsic, lidar2img and the per-camera labels with entering
-objects. Then a breakdown, and the cost of the optional per-camera LiDAR depth maps. Run: python benchmarks/bench_rig.py [--repeats N] [--data DIR]
+objects. Then a breakdown, and the cost of the optional per-camera LiDAR depth maps.
+Run: python benchmarks/bench_rig.py [--repeats N] [--data DIR]
 """
 from __future__ import annotations
 

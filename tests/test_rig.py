@@ -45,7 +45,8 @@ def _project(P: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _inside(uv: np.ndarray, z: np.ndarray, w: int, h: int, margin: float = 2.0) -> np.ndarray:
-    return (z > 0.5) & (uv[:, 0] > margin) & (uv[:, 0] < w - 1 - margin) & (uv[:, 1] > margin) & (uv[:, 1] < h - 1 - margin)
+    return (z > 0.5) & (uv[:, 0] > margin) & (uv[:, 0] < w - 1 - margin) & (uv[:, 1] > margin) & (
+        uv[:, 1] < h - 1 - margin)
 
 
 def _bilinear(img: np.ndarray, uv: np.ndarray) -> np.ndarray:

@@ -229,7 +229,8 @@ class RigTransform:
             if not isinstance(T, CameraTransform):
                 raise TypeError(f"camera {c.name!r}: expected a CameraTransform, got {type(T).__name__}")
             if not T.src.isclose(c.camera, 1e-9):
-                raise ValueError(f"camera {c.name!r}: the transform's source camera {T.src} is not the rig's {c.camera}")
+                raise ValueError(f"camera {c.name!r}: the transform's source camera {T.src} is not the rig's "
+                                 f"{c.camera}")
             if not is_rotation(T.R):
                 raise ValueError(f"camera {c.name!r}: a rig transform turns cameras (R in SO(3)); mirrors and "
                                  "general linear maps would make the extrinsics non-rigid")
@@ -237,7 +238,8 @@ class RigTransform:
         self.src = rig
         self.transforms: Mapping[str, CameraTransform] = Ts
         self.dst = Rig([c if Ts[c.name].is_identity else RigCamera._trusted(
-            c.name, Ts[c.name].dst, {k: _read_only(turn_extrinsic(k, Ts[c.name].R, E)) for k, E in c.extrinsics.items()})
+            c.name, Ts[c.name].dst,
+            {k: _read_only(turn_extrinsic(k, Ts[c.name].R, E)) for k, E in c.extrinsics.items()})
             for c in rig])
 
     def __getitem__(self, name: str) -> CameraTransform:
@@ -259,7 +261,8 @@ class RigTransform:
         return RigTransform(self.dst, {n: T.inverse() for n, T in self.transforms.items()})
 
     def __repr__(self) -> str:
-        return f"RigTransform({ {n: np.round(T.R, 4).tolist() for n, T in self.transforms.items() if not T.is_identity} })"
+        turned = {n: np.round(T.R, 4).tolist() for n, T in self.transforms.items() if not T.is_identity}
+        return f"RigTransform({turned})"
 
     # -- the sample ---------------------------------------------------------------------------
     def apply(self, sample: Mapping[str, Any], box_mode: BoxMode = "keep_yaw", error_tol: float = 1e-6,
@@ -546,7 +549,8 @@ class RandomRigRotation:
     def rng_for(self, key: int, camera: str) -> np.random.Generator:
         """The generator of one camera's draw for sample ``key``: determined by (seed, key, camera) alone."""
         tag = 0 if self.shared else zlib.crc32(camera.encode())
-        return np.random.default_rng(np.random.SeedSequence([0 if self.seed is None else int(self.seed), int(key), tag]))
+        seed = 0 if self.seed is None else int(self.seed)
+        return np.random.default_rng(np.random.SeedSequence([seed, int(key), tag]))
 
     def sample_params(self, rig: Rig, key: int | None = None,
                       rng: np.random.Generator | None = None) -> dict[str, RandomCameraRotation.Params]:

@@ -84,7 +84,8 @@ class BatchedRigTransform:
         """(B, N, 4, 4) extrinsic named ``key`` ('<frame>2cam' or 'cam2<frame>') -> turned, same shape."""
         E = self._flat(key, E)
         if E.shape[1:] != (4, 4):
-            raise ValueError(f"{key} must have shape ({self.B}, {self.N}, 4, 4), got {(self.B, self.N) + tuple(E.shape[1:])}")
+            raise ValueError(f"{key} must have shape ({self.B}, {self.N}, 4, 4), "
+                             f"got {(self.B, self.N) + tuple(E.shape[1:])}")
         return self._unflat(turn_extrinsic(key, self.flat.R.to(E.dtype), E))
 
     def lidar2img(self, lidar2cam_new: torch.Tensor) -> torch.Tensor:

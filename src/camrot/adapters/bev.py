@@ -16,7 +16,8 @@ BEVFusion     ``img`` (list of (H, W, 3) arrays or PIL images), ``camera_intrins
               so it stays a pure pixel-space matrix for the resize / crop that come later);
               ``lidar_aug_matrix``, ``points``, ``gt_bboxes_3d`` unchanged.
 PETR          ``img``, ``intrinsics`` (4x4), ``extrinsics`` (PETR / PETRv2 store ``lidar2cam.T``,
-              StreamPETR lidar2cam itself: ``lidar2img`` tells which, and the layout is kept), ``lidar2img``; per view ``gt_bboxes`` (n, 4), ``centers2d`` (n, 2),
+              StreamPETR lidar2cam itself: ``lidar2img`` tells which, and the layout is kept),
+              ``lidar2img``; per view ``gt_bboxes`` (n, 4), ``centers2d`` (n, 2),
               ``depths`` (n,), ``gt_labels`` (n,); ``gt_bboxes_3d`` (M, >=7, LiDAR frame, bottom
               centre, as mmdet3d 0.x's LiDARInstance3DBoxes.tensor) and ``gt_labels_3d`` unchanged.
 BEVDet        ``curr['cams'][cam]``: ``sensor2ego_rotation`` (quaternion w, x, y, z), ``sensor2ego_translation``,
@@ -139,7 +140,8 @@ def bevfusion(results: Mapping[str, Any], aug: RigTransform | RandomRigRotation,
     cams, back = {}, {}
     for i, name in enumerate(names):
         img, back[name] = _image(layout, name, results["img"][i])
-        cams[name] = {"image": img, "K": _mat(layout, name, "camera_intrinsics", results["camera_intrinsics"][i])[:3, :3],
+        K4 = _mat(layout, name, "camera_intrinsics", results["camera_intrinsics"][i])
+        cams[name] = {"image": img, "K": K4[:3, :3],
                       "lidar2cam": _mat(layout, name, "lidar2camera", results["lidar2camera"][i]),
                       "cam2lidar": _mat(layout, name, c2l, results[c2l][i]),
                       "cam2ego": _mat(layout, name, "camera2ego", results["camera2ego"][i])}

@@ -127,8 +127,8 @@ class MultiViewCameraRotation3D(BaseTransform):
         cam2img = _per_camera(results, "cam2img", names)
         lidar2cam = _per_camera(results, "lidar2cam", names)
         sf = results.get("scale_factor", 1.0)
-        if not np.allclose(np.ravel(np.asarray(sf, dtype=np.float64)), 1.0) or results.get("img_crop_offset") is not None \
-                or results.get("flip", False):
+        resized = not np.allclose(np.ravel(np.asarray(sf, dtype=np.float64)), 1.0)
+        if resized or results.get("img_crop_offset") is not None or results.get("flip", False):
             raise ValueError(f"{_NAME} must run before any image resize / crop / flip (found scale_factor={sf!r}, "
                              f"img_crop_offset={results.get('img_crop_offset')!r}, flip={results.get('flip')!r})")
         cams = {}
@@ -157,8 +157,8 @@ class MultiViewCameraRotation3D(BaseTransform):
         T = self._transform_for(rig)
         sizes = {T[n].dst_size for n in names}
         if len(sizes) > 1:
-            raise ValueError(f"{_NAME}: canvas {self.policy.policy.canvas!r} gives views of different sizes {sorted(sizes)}; "
-                             "the views are stacked, so use canvas='same'")
+            raise ValueError(f"{_NAME}: canvas {self.policy.policy.canvas!r} gives views of different sizes "
+                             f"{sorted(sizes)}; the views are stacked, so use canvas='same'")
         out = T.apply(sample, box_mode=self.policy.box_mode, error_tol=self.policy.error_tol, valid_mask=False,
                       interpolation=self.interpolation, fill=self.fill)["cameras"]
         new_images = {}
