@@ -71,3 +71,18 @@ def test_batch_errors(samples):
         T.warp_image(torch.zeros(12, 3, H, W))
     with pytest.raises(ValueError, match="lidar2img.*needs 'lidar2cam'"):
         T.apply({"lidar2img": torch.zeros(2, 6, 4, 4, dtype=torch.float64)})
+
+
+def test_drawn_batch_matches_the_policy(samples):
+    from camrot.rig import RandomRigRotation
+    from camrot.torch_rig import draw_angles
+
+    policy = RandomRigRotation(yaw=5, pitch=3, roll=3, p=0.7, seed=4)
+    yaw, pitch, roll = draw_angles(policy, CAMERAS, keys=[10, 11])
+    assert yaw.shape == (2, 6)
+    K = torch.from_numpy(np.stack([[s["cameras"][n]["K"] for n in CAMERAS] for s in samples]))
+    T = torch_rig_rotation(K, (W, H), yaw, pitch, roll)
+    for b, key in enumerate((10, 11)):
+        per_sample = policy(samples[b], key=key)["rig_transform"]
+        for i, n in enumerate(CAMERAS):
+            np.testing.assert_allclose(T.R[b, i].numpy(), per_sample[n].R, atol=1e-12)

@@ -552,18 +552,20 @@ class RandomRigRotation:
         seed = 0 if self.seed is None else int(self.seed)
         return np.random.default_rng(np.random.SeedSequence([seed, int(key), tag]))
 
-    def sample_params(self, rig: Rig, key: int | None = None,
+    def sample_params(self, rig: Rig | Sequence[str], key: int | None = None,
                       rng: np.random.Generator | None = None) -> dict[str, RandomCameraRotation.Params]:
-        """Draw each camera's (fired, yaw, pitch, roll); the mirror of the single-camera policy is never used."""
+        """Draw each camera's (fired, yaw, pitch, roll) for a rig or a list of camera names (the
+        single-camera policy's mirror is never used)."""
+        names = rig.names if isinstance(rig, Rig) else [str(n) for n in rig]
         out = {}
         shared = None
-        for c in rig:
+        for name in names:
             if self.shared and shared is not None:
-                out[c.name] = shared
+                out[name] = shared
                 continue
-            g = rng if rng is not None else (self.rng_for(key, c.name) if key is not None else None)
+            g = rng if rng is not None else (self.rng_for(key, name) if key is not None else None)
             prm = self.policy.sample_params(g)
-            out[c.name] = shared = RandomCameraRotation.Params(prm.fired, prm.yaw, prm.pitch, prm.roll, False)
+            out[name] = shared = RandomCameraRotation.Params(prm.fired, prm.yaw, prm.pitch, prm.roll, False)
         return out
 
     def sample_transform(self, rig: Rig, key: int | None = None,

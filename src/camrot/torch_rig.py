@@ -18,10 +18,11 @@ from typing import Any, Mapping, Sequence
 import torch
 
 from .geometry.rig import extrinsic_direction, projection_matrix, turn_extrinsic
+from .rig import RandomRigRotation
 from .torch import BatchedCameraTransform
 from .torch import rotation as _rotation
 
-__all__ = ["BatchedRigTransform", "rig_rotation"]
+__all__ = ["BatchedRigTransform", "rig_rotation", "draw_angles"]
 
 
 def _bn(name: str, v: Any, B: int, N: int, dtype: torch.dtype, device: torch.device) -> Any:
@@ -135,3 +136,16 @@ def rig_rotation(K: torch.Tensor, image_size: Sequence[int], yaw: Any = 0.0, pit
     a = [_bn(n, v, B, N, dt, K.device) for n, v in (("yaw", yaw), ("pitch", pitch), ("roll", roll))]
     flat = _rotation(K.reshape(B * N, 3, 3), image_size, *a, canvas=canvas, R=Rf, **kw)
     return BatchedRigTransform(flat, B, N)
+
+
+def draw_angles(policy: RandomRigRotation, names: Sequence[str], keys: Sequence[int],
+                dtype: torch.dtype = torch.float64) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(yaw, pitch, roll), each (B, N) degrees, drawn by the core :class:`camrot.rig.RandomRigRotation`
+    for samples ``keys`` (B,) and cameras ``names`` (N,): the same draws as ``policy(sample, key=k)``
+    (0 where a camera does not fire), so a batch and the per-sample pipeline agree."""
+    rows = []
+    for k in keys:
+        prm = policy.sample_params(names, key=int(k))
+        rows.append([[prm[n].yaw, prm[n].pitch, prm[n].roll] for n in names])
+    a = torch.tensor(rows, dtype=dtype).reshape(len(keys), len(names), 3)
+    return a[..., 0], a[..., 1], a[..., 2]
