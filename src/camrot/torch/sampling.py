@@ -30,6 +30,7 @@ from ._workspace import scratch
 FAR = 1e4  # normalised grid coordinate far outside [-1, 1] (zero padding for every interpolation)
 _EXACT_FLOAT = (torch.bool, torch.uint8, torch.int8, torch.int16)  # nearest through float32 is exact
 _NP = {torch.float32: np.float32, torch.float64: np.float64}
+_TILE_PIXELS = 1 << 16  # pixels per row block of the CPU grid loop (its temporaries: 768 KiB in float32)
 Buffer = Callable[[str, tuple, torch.dtype], torch.Tensor]
 
 
@@ -103,24 +104,27 @@ def homography_grid(H_inv: torch.Tensor, src_size: Sequence[int], dst_size: Sequ
     pairs = buffer("grid", (B, hd, wd), cplx)  # (x, y) interleaved: torch.complex is a fast interleave
     wm = buffer("w", (B, hd, wd), dtype)
     valid = torch.empty((B, hd, wd), dtype=torch.bool)
-    gxy = scratch("gxy", (2, hd, wd), dtype, dev)  # numerators, then grid coordinates, then |.|
-    slack = scratch("slack", (hd, wd), dtype, dev)
+    rows = max(1, min(hd, _TILE_PIXELS // wd))  # row blocks whose temporaries stay in the L2 cache
+    gxy = scratch("gxy", (2, rows, wd), dtype, dev)  # numerators, then grid coordinates, then |.|
+    slack = scratch("slack", (rows, wd), dtype, dev)
     # the separable parts on numpy (small arrays: less fixed cost); their sums are plane_map's, bit for bit
     abc = grid_planes(H_inv.detach().numpy(), src_size)
     vs, us = (torch.from_numpy(p) for p in plane_parts(abc, wd, hd, _NP[dtype]))
-    gx, gy = gxy.unbind(0)
-    for wb, pb, ok, vw, uw, vxy, uxy in zip(wm.unbind(0), pairs.unbind(0), valid.unbind(0), vs[:, 2].unbind(0),
-                                            us[:, 2].unbind(0), vs[:, :2].unbind(0), us[:, :2].unbind(0)):
-        torch.add(vw, uw, out=wb)
-        torch.add(vxy, uxy, out=gxy)
-        gxy.div_(wb)
-        if behind:
-            gxy.clamp_(-FAR, FAR).masked_fill_(wb <= 0, -FAR)
-        torch.complex(gx, gy, out=pb)
-        # valid: max(|x|, |y|) < 1, as 1 - max clamped at 0 and read as bool (float -> bool is fast)
-        gxy.abs_()
-        torch.maximum(gx, gy, out=slack)
-        ok.copy_(slack.neg_().add_(1.0).clamp_(min=0))
+    for b in range(B):
+        for r0 in range(0, hd, rows):
+            n = min(rows, hd - r0)
+            g, sl, wb = gxy[:, :n], slack[:n], wm[b, r0:r0 + n]
+            gx, gy = g.unbind(0)
+            torch.add(vs[b, 2, r0:r0 + n], us[b, 2], out=wb)
+            torch.add(vs[b, :2, r0:r0 + n], us[b, :2], out=g)
+            g.div_(wb)
+            if behind:
+                g.clamp_(-FAR, FAR).masked_fill_(wb <= 0, -FAR)
+            torch.complex(gx, gy, out=pairs[b, r0:r0 + n])
+            # valid: max(|x|, |y|) < 1, as 1 - max clamped at 0 and read as bool (float -> bool is fast)
+            g.abs_()
+            torch.maximum(gx, gy, out=sl)
+            valid[b, r0:r0 + n].copy_(sl.neg_().add_(1.0).clamp_(min=0))
     return torch.view_as_real(pairs), wm, valid
 
 
