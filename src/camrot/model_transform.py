@@ -207,11 +207,10 @@ class ModelTransform:
     def _valued(self, name: str, a: np.ndarray, update: Any, fill: Any) -> np.ndarray:
         a = self._check(name, a)
         integer = np.issubdtype(a.dtype, np.integer)
-        out = rmb.remap(a.astype(np.float32) if integer else a, self.map, "nearest", 0)
-        w = self.map.w
+        out = rmb.remap(a.astype(np.float32) if integer else a, self.map, "nearest", 0)  # a fresh array
         with np.errstate(divide="ignore", invalid="ignore"):
-            out = update(out, w.astype(out.dtype, copy=False))
-        out[~np.isfinite(w)] = fill
+            update(out, self.map.w.astype(out.dtype, copy=False), out=out)
+        out[self.map.w_invalid] = fill
         if integer:
             info = np.iinfo(a.dtype)
             out = np.clip(np.rint(np.nan_to_num(out, nan=0.0)), info.min, info.max).astype(a.dtype)

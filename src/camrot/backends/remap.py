@@ -58,6 +58,13 @@ class RayMap:
         return self.valid.shape[1], self.valid.shape[0]
 
     @cached_property
+    def w_invalid(self) -> np.ndarray:
+        """(H', W') bool: pixels without a value-rule plane (``w`` NaN), where valued maps get their fill."""
+        if self.w is None:
+            raise ValueError("this map carries no value-rule plane w")
+        return ~np.isfinite(self.w)
+
+    @cached_property
     def fixed(self) -> tuple[np.ndarray, np.ndarray]:
         """(CV_16SC2, CV_16UC1) maps for bilinear / bicubic (OpenCV's 1/32-pixel fixed point)."""
         return cv2.convertMaps(self.map_x, self.map_y, cv2.CV_16SC2, nninterpolation=False)
