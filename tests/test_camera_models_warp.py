@@ -362,6 +362,12 @@ def test_map_cache_and_inverse():
         assert T3.map is not T1.map and np.array_equal(T3.map.map_x, T1.map.map_x)
     finally:
         mt.set_map_cache_size(8)
+    T12 = T1.then(model_rotation(MODELS["double_sphere"], yaw=-4, canvas="same"))
+    uv0 = np.array([[150.0, 110.0]])
+    step = model_rotation(MODELS["double_sphere"], yaw=-4, canvas="same").apply_pixels(T1.apply_pixels(uv0)[0])[0]
+    assert np.abs(T12.apply_pixels(uv0)[0] - step).max() < 1e-8
+    with pytest.raises(ValueError, match="cannot compose"):
+        T1.then(model_rotation(MODELS["unified"], yaw=3))
     inv = T1.inverse()
     uv = np.array([[150.0, 110.0], [60.0, 200.0]])
     back, ok = inv.apply_pixels(T1.apply_pixels(uv)[0])

@@ -150,6 +150,15 @@ class ModelTransform:
         """The destination model's affine part (3, 3) (its intrinsics for a pinhole)."""
         return self.dst.K
 
+    def then(self, other: "ModelTransform") -> "ModelTransform":
+        """``self`` followed by ``other`` (whose source must be ``self.dst``), warped in one pass."""
+        if not isinstance(other, ModelTransform):
+            raise TypeError(f"then() takes a ModelTransform, got {type(other).__name__}")
+        if other.src != self.dst:
+            raise ValueError(f"cannot compose: the second transform's source {other.src!r} is not this "
+                             f"transform's destination {self.dst!r}")
+        return ModelTransform(other.R @ self.R, self.src, other.dst)
+
     def inverse(self) -> "ModelTransform":
         """The transform from ``dst`` back to ``src``."""
         return ModelTransform(self.R.T, self.dst, self.src)
