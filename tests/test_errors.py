@@ -101,7 +101,8 @@ def test_canvas_over_the_memory_bound():
     with pytest.raises(ValueError, match="over the bound of 1.2x"):
         camrot.rotation(CAM, yaw=20, max_canvas=1.2)
     T = camrot.rotation(CAM, yaw=20, max_canvas=1.2, on_overflow="clamp")
-    assert T.dst.width <= 1.2 * 640 and T.dst.height <= 1.2 * 480
+    assert max(T.dst.width, T.dst.height) <= 1.2 * 640  # each side <= 1.2x the source's longer side
+    assert T.dst.width == 768 and T.dst.height < 768
     assert T.dst.cx == (T.dst.width - 1) / 2
     with pytest.raises(ValueError, match="max_canvas"):
         camrot.rotation(CAM, yaw=5, max_canvas=float("nan"))

@@ -8,6 +8,7 @@ A call can also pass its own ``rng`` (a ``numpy.random.Generator``) or a per-sam
 """
 from __future__ import annotations
 
+import math
 import os
 import sys
 from dataclasses import dataclass
@@ -16,28 +17,58 @@ from typing import Any, Sequence
 import numpy as np
 
 from .geometry.camera import Camera
-from .geometry.canvas import CanvasPolicy, Overflow
-from .targets import apply_to_sample
+from .geometry.canvas import (DEFAULT_MAX_CANVAS, CanvasPolicy, Overflow, check_canvas_policy, check_max_canvas,
+                              check_overflow)
+from .geometry.mirrors import FREE_AXIS, check_chirality, check_free_axis
+from .targets import apply
 from .transform import CameraTransform, identity, mirror, rotation
 
 AngleRange = float | tuple[float, float] | Sequence[float]
 
 
-def _range(name: str, r: AngleRange) -> tuple[float, float]:
-    if isinstance(r, (int, float, np.integer, np.floating)):
-        if r < 0:
+def _angle(name: str, x: Any) -> float:
+    if isinstance(x, (str, bytes, bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a number of degrees or a (low, high) pair of numbers, got {x!r}")
+    if not math.isfinite(x):
+        raise ValueError(f"{name} must be finite, got {x!r}")
+    return float(x)
+
+
+def angle_range(name: str, r: AngleRange) -> tuple[float, float]:
+    """A max angle ``m`` -> (-m, m), or an explicit (low, high) pair, checked (finite numbers, low <= high)."""
+    if isinstance(r, (str, bytes)):
+        raise TypeError(f"{name} must be a number of degrees or a (low, high) pair of numbers, got {r!r}")
+    if not isinstance(r, (Sequence, np.ndarray)):
+        m = _angle(name, r)
+        if m < 0:
             raise ValueError(f"{name} as a max angle must be >= 0, got {r}")
-        return -float(r), float(r)
-    lo, hi = (float(x) for x in r)
+        return -m, m
+    if len(r) != 2:
+        raise ValueError(f"{name} range must be a (low, high) pair, got {r!r}")
+    lo, hi = (_angle(name, x) for x in r)
     if not lo <= hi:
         raise ValueError(f"{name} range must have low <= high, got ({lo}, {hi})")
     return lo, hi
 
 
-def _prob(name: str, p: float) -> float:
+def probability(name: str, p: Any) -> float:
+    """``p`` as a float in [0, 1], or an error naming ``name``."""
+    if isinstance(p, (str, bytes, bool, np.bool_)) or not isinstance(p, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a probability in [0, 1], got {p!r}")
     if not 0.0 <= float(p) <= 1.0:
         raise ValueError(f"{name} must be a probability in [0, 1], got {p}")
     return float(p)
+
+
+def check_seed(seed: Any, name: str = "seed") -> int | None:
+    """An int >= 0 or None."""
+    if seed is None:
+        return None
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"{name} must be a non-negative int or None, got {seed!r}")
+    if seed < 0:
+        raise ValueError(f"{name} must be >= 0, got {seed}")
+    return int(seed)
 
 
 def _worker_seed() -> int | None:
@@ -58,8 +89,11 @@ class RandomCameraRotation:
         canvas: ``'expand'`` (paper), ``'same'`` or ``'valid'`` for fired rotations. When the
             rotation does not fire the camera and canvas are unchanged.
         max_canvas, on_overflow: the canvas memory bound (see :func:`camrot.rotation`).
-        free_axis, chirality: cuboid mirror convention (Omni3D: free_axis=2).
-        seed: int for a reproducible stream, None for OS entropy.
+        free_axis, chirality: cuboid mirror convention (Omni3D / KITTI: ``FREE_AXIS`` = 2).
+        seed: int >= 0 for a reproducible stream, None for OS entropy.
+
+    Every argument is checked here, at construction (a bad value never waits for a worker's
+    first draw); the settings are read-only attributes.
 
     ``aug(sample)`` takes a framework-neutral dict (``image``, ``K`` required; ``depth``,
     ``range``, ``mask``, ``segmentation``, ``nocs``, ``normals``, ``pointmap``, ``points``,
@@ -77,19 +111,31 @@ class RandomCameraRotation:
 
     def __init__(self, yaw: AngleRange = 0.0, pitch: AngleRange = 0.0, roll: AngleRange = 0.0,
                  p: float = 1.0, mirror: float = 0.0, canvas: CanvasPolicy = "expand",
-                 max_canvas: float = 3.0, on_overflow: Overflow = "error", free_axis: int = 2,
+                 max_canvas: float = DEFAULT_MAX_CANVAS, on_overflow: Overflow = "error",
+                 free_axis: int = FREE_AXIS,
                  chirality: str = "safe", seed: int | None = None) -> None:
-        self.yaw, self.pitch, self.roll = _range("yaw", yaw), _range("pitch", pitch), _range("roll", roll)
-        self.p, self.mirror = _prob("p", p), _prob("mirror", mirror)
-        if canvas not in ("expand", "same", "valid"):
-            raise ValueError(f"canvas must be 'expand', 'same' or 'valid', got {canvas!r}")
-        self.canvas, self.max_canvas, self.on_overflow = canvas, max_canvas, on_overflow
-        self.free_axis, self.chirality = free_axis, chirality
-        if seed is not None and not isinstance(seed, (int, np.integer)):
-            raise TypeError(f"seed must be an int or None, got {type(seed).__name__}")
-        self.seed = seed
+        self._yaw, self._pitch, self._roll = (angle_range(n, v) for n, v in (("yaw", yaw), ("pitch", pitch),
+                                                                             ("roll", roll)))
+        self._p, self._mirror = probability("p", p), probability("mirror", mirror)
+        self._canvas = check_canvas_policy(canvas, allow_camera=False)
+        self._max_canvas, self._on_overflow = check_max_canvas(max_canvas), check_overflow(on_overflow)
+        self._free_axis, self._chirality = check_free_axis(free_axis), check_chirality(chirality)
+        self._seed = check_seed(seed)
         self._rng: np.random.Generator | None = None
         self._rng_owner: tuple[int, int | None] | None = None
+
+    # -- read-only settings ---------------------------------------------------
+    yaw = property(lambda self: self._yaw, doc="(low, high) yaw range in degrees.")
+    pitch = property(lambda self: self._pitch, doc="(low, high) pitch range in degrees.")
+    roll = property(lambda self: self._roll, doc="(low, high) roll range in degrees.")
+    p = property(lambda self: self._p, doc="Probability that the rotation fires.")
+    mirror = property(lambda self: self._mirror, doc="Probability of a chirality-safe horizontal mirror.")
+    canvas = property(lambda self: self._canvas, doc="Canvas policy of fired rotations.")
+    max_canvas = property(lambda self: self._max_canvas, doc="Canvas bound (see camrot.rotation).")
+    on_overflow = property(lambda self: self._on_overflow, doc="'error' or 'clamp' beyond max_canvas.")
+    free_axis = property(lambda self: self._free_axis, doc="Cuboid axis a mirror negates.")
+    chirality = property(lambda self: self._chirality, doc="'safe' or 'naive' cuboid mirrors.")
+    seed = property(lambda self: self._seed, doc="Seed of the stream (None: OS entropy).")
 
     # -- randomness ---------------------------------------------------------
     def _generator(self) -> np.random.Generator:
@@ -105,6 +151,9 @@ class RandomCameraRotation:
 
     def rng_for(self, key: int) -> np.random.Generator:
         """A generator determined by (seed, key) alone: same key, same draw, in any process."""
+        key = check_seed(key, "key")
+        if key is None:
+            raise TypeError("key must be a non-negative int, got None")
         return np.random.default_rng(np.random.SeedSequence([0 if self.seed is None else int(self.seed), int(key)]))
 
     @dataclass(frozen=True)
@@ -148,7 +197,7 @@ class RandomCameraRotation:
         if rng is None and key is not None:
             rng = self.rng_for(key)
         T = self.sample_transform(cam, rng)
-        return apply_to_sample(T, sample, free_axis=self.free_axis, chirality=self.chirality)
+        return apply(T, sample, free_axis=self.free_axis, chirality=self.chirality)
 
     def __repr__(self) -> str:
         return (f"RandomCameraRotation(yaw={self.yaw}, pitch={self.pitch}, roll={self.roll}, p={self.p}, "

@@ -15,12 +15,13 @@ import numpy as np
 
 from .backends import opencv as cvb
 from .geometry.camera import Camera, _as_matrix
-from .geometry.canvas import CanvasPolicy, Overflow, make_canvas
+from .geometry.canvas import DEFAULT_MAX_CANVAS, CanvasPolicy, Overflow, make_canvas
 from .geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners, cuboid_similarity
 from .geometry.dense import linear_parts, range_factor, update_depth, update_disparity, update_normals, update_points
 from .geometry.homography import apply_homography, exact_flip, homography
-from .geometry.mirrors import FREE_AXIS, MirrorAxis, chirality_fix, corner_permutation, mirror_matrix, mirrored_camera
-from .geometry.rotations import camera_rotation, is_rotation
+from .geometry.mirrors import (FREE_AXIS, MirrorAxis, check_chirality, check_free_axis, chirality_fix,
+                               corner_permutation, mirror_matrix, mirrored_camera)
+from .geometry.rotations import camera_rotation, is_rotation, orthonormality_error
 from .geometry.sampling import Interpolation, check_interpolation, inside_canvas
 
 Chirality = Literal["safe", "naive"]
@@ -29,12 +30,18 @@ Chirality = Literal["safe", "naive"]
 def _points(name: str, X: Any, dim: int, keep_float32: bool = False) -> np.ndarray:
     if not isinstance(X, (np.ndarray, list, tuple)):
         raise TypeError(f"{name} must be an array of shape (N, {dim}), got {type(X).__name__}")
+    _check_real(name, X)
     f32 = keep_float32 and isinstance(X, np.ndarray) and X.dtype == np.float32
     a = np.asarray(X, dtype=np.float32 if f32 else np.float64)
     if a.ndim != 2 or a.shape[1] != dim:
         raise ValueError(f"{name} must have shape (N, {dim}), got {a.shape}")
     _check_finite(name, a)
     return a
+
+
+def _check_real(name: str, a: Any) -> None:
+    if np.iscomplexobj(a):
+        raise TypeError(f"{name} must be real, got a complex array")
 
 
 def _check_finite(name: str, a: np.ndarray) -> None:
@@ -64,6 +71,7 @@ def _keep_padding(new: np.ndarray, old: np.ndarray, mask: np.ndarray | None) -> 
 
 
 def _stack(name: str, X: Any, shape: tuple[int, ...]) -> np.ndarray:
+    _check_real(name, X)
     a = np.asarray(X, dtype=np.float64)
     if a.ndim != len(shape) + 1 or a.shape[1:] != shape:
         raise ValueError(f"{name} must have shape (N, {', '.join(map(str, shape))}), got {a.shape}")
@@ -75,20 +83,21 @@ class CameraTransform:
     """A camera rotation / mirror / linear map about the optical centre.
 
     Attributes:
-        R: (3, 3) point transform, X_dst = R @ X_src (camera frames). Called A in the paper's
-            general-linear section; for rotations and mirrors it is orthogonal.
+        A: (3, 3) point transform, X_dst = A @ X_src (camera frames): the paper's general linear
+            map; orthogonal for rotations and mirrors, and it may hold a shear or scale
+            (:func:`linear`). ``R`` is the same matrix under its older name.
         src, dst: source and destination cameras (same optical centre).
-        H: (3, 3) src -> dst pixel homography ``K_dst R K_src^-1``.
+        H: (3, 3) src -> dst pixel homography ``K_dst A K_src^-1``.
     """
 
-    def __init__(self, R: Any, src: Camera, dst: Camera) -> None:
-        A = _as_matrix("R", R, (3, 3))
+    def __init__(self, A: Any, src: Camera, dst: Camera) -> None:
+        A = _as_matrix("A", A, (3, 3))
         if abs(np.linalg.det(A)) < 1e-12:
             raise ValueError(f"the point transform must be invertible, got {A.tolist()}")
         if not isinstance(src, Camera) or not isinstance(dst, Camera):
             raise TypeError("src and dst must be camrot.Camera instances")
         A.setflags(write=False)
-        self.R, self.src, self.dst = A, src, dst
+        self.A, self.src, self.dst = A, src, dst
         self.H = homography(src.K, A, dst.K, src.K_inv)
         self.H_inv = homography(dst.K, np.linalg.inv(A), src.K, dst.K_inv)
         self.H.setflags(write=False)
@@ -96,26 +105,31 @@ class CameraTransform:
 
     # -- algebra ------------------------------------------------------------
     def then(self, other: "CameraTransform") -> "CameraTransform":
-        """``self`` followed by ``other`` (whose source must be ``self.dst``): point transform other.R @ self.R."""
+        """``self`` followed by ``other`` (whose source must be ``self.dst``): point transform other.A @ self.A."""
         if not isinstance(other, CameraTransform):
             raise TypeError(f"then() takes a CameraTransform, got {type(other).__name__}")
         if not other.src.isclose(self.dst, atol=1e-6):
             raise ValueError(f"cannot compose: the second transform's source {other.src} is not this "
                              f"transform's destination {self.dst}")
-        return CameraTransform(other.R @ self.R, self.src, other.dst)
+        return CameraTransform(other.A @ self.A, self.src, other.dst)
 
     def inverse(self) -> "CameraTransform":
         """The transform that maps ``dst`` back to ``src``."""
-        return CameraTransform(np.linalg.inv(self.R), self.dst, self.src)
+        return CameraTransform(np.linalg.inv(self.A), self.dst, self.src)
+
+    @property
+    def R(self) -> np.ndarray:
+        """The point transform :attr:`A` (its name before general linear maps; a rotation for :func:`rotation`)."""
+        return self.A
 
     @property
     def is_identity(self) -> bool:
-        return bool(np.allclose(self.R, np.eye(3), atol=1e-12)) and self.dst.isclose(self.src, 1e-12)
+        return bool(np.allclose(self.A, np.eye(3), atol=1e-12)) and self.dst.isclose(self.src, 1e-12)
 
     @property
     def is_mirror(self) -> bool:
         """True if the point transform reverses chirality (det < 0)."""
-        return bool(np.linalg.det(self.R) < 0)
+        return bool(np.linalg.det(self.A) < 0)
 
     @property
     def scale(self) -> float | None:
@@ -133,7 +147,7 @@ class CameraTransform:
         return self.dst.K
 
     def __repr__(self) -> str:
-        return (f"CameraTransform(R={np.round(self.R, 6).tolist()}, src={self.src.width}x{self.src.height}, "
+        return (f"CameraTransform(A={np.round(self.A, 6).tolist()}, src={self.src.width}x{self.src.height}, "
                 f"dst={self.dst.width}x{self.dst.height})")
 
     # -- dense targets ------------------------------------------------------
@@ -147,6 +161,7 @@ class CameraTransform:
             raise ValueError(f"{name} must have shape ({self.src.height}, {self.src.width}, {channels}), got {a.shape}")
         if a.size == 0:
             raise ValueError(f"{name} is empty")
+        _check_real(name, a)
         return np.ascontiguousarray(a)
 
     @cached_property
@@ -190,8 +205,17 @@ class CameraTransform:
         """Semantic / instance ids (H, W), nearest; labels are never blended. Pass an ignore id as ``fill``."""
         return self._warp(self._check_dense("segmentation", seg), "nearest", fill)
 
-    def _valued(self, name: str, a: np.ndarray, update: Any, fill: Any) -> np.ndarray:
+    def _single_channel(self, name: str, a: Any) -> np.ndarray:
         a = self._check_dense(name, a)
+        if a.ndim != 2:
+            raise ValueError(f"{name} must have shape ({self.src.height}, {self.src.width}) (one value per pixel), "
+                             f"got {a.shape}" + ("; pass it as a[..., 0]" if a.shape[2] == 1 else ""))
+        if a.dtype == bool or not (np.issubdtype(a.dtype, np.integer) or np.issubdtype(a.dtype, np.floating)):
+            raise TypeError(f"{name} must be a numeric (integer or float) map, got {a.dtype}")
+        return a
+
+    def _valued(self, name: str, a: np.ndarray, update: Any, fill: Any) -> np.ndarray:
+        a = self._single_channel(name, a)
         if self._flip is not None and not self._flip:
             return a.copy()
         integer = np.issubdtype(a.dtype, np.integer)
@@ -224,8 +248,8 @@ class CameraTransform:
 
     def warp_range(self, rng: np.ndarray, fill: float = 0) -> np.ndarray:
         """Range map (Euclidean distance to the optical centre), nearest; unchanged by rotations and mirrors."""
-        out = self._warp(self._check_dense("range", rng), "nearest", fill)
-        f = range_factor(self.R, self.dst.K, *self.dst_size)
+        out = self._warp(self._single_channel("range", rng), "nearest", fill)
+        f = range_factor(self.A, self.dst.K, *self.dst_size)
         if np.isscalar(f) and f == 1.0:
             return out
         return (out * np.asarray(f, dtype=out.dtype)).astype(out.dtype)
@@ -238,13 +262,13 @@ class CameraTransform:
         """Camera-frame normals (H, W, 3): sample, then ``n' = R^-T n`` re-normalised (zero = invalid stays 0)."""
         n = self._check_dense("normals", normals, 3)
         out = self._warp(n, interpolation, 0)
-        return update_normals(out, self.R).astype(n.dtype, copy=False)
+        return update_normals(out, self.A).astype(n.dtype, copy=False)
 
     def warp_pointmap(self, points: np.ndarray, fill: float = 0) -> np.ndarray:
         """Camera-frame XYZ per pixel (H, W, 3): nearest, then ``X' = R X``; filled pixels stay ``fill``."""
         X = self._check_dense("pointmap", points, 3)
         out = self._warp(X, "nearest", fill)
-        res = update_points(out, self.R).astype(X.dtype, copy=False)
+        res = update_points(out, self.A).astype(X.dtype, copy=False)
         res[~self.valid_mask()] = fill
         return res
 
@@ -262,14 +286,14 @@ class CameraTransform:
         Entries where the optional padding ``mask`` (N,) is False stay as they are.
         """
         P = _points("points", X, 3, keep_float32=True)
-        return _keep_padding(update_points(P, self.R), P, _padding(mask, len(P)))
+        return _keep_padding(update_points(P, self.A), P, _padding(mask, len(P)))
 
     @cached_property
     def _linear_parts(self) -> tuple[float | None, np.ndarray]:
-        return linear_parts(self.R)
+        return linear_parts(self.A)
 
     def _similarity(self) -> tuple[float, np.ndarray]:
-        s, Q = cuboid_similarity(self.R)
+        s, Q = cuboid_similarity(self.A)
         return float(s), Q
 
     def apply_cuboids(self, R_obj: Any, center: Any, size: Any, free_axis: int = FREE_AXIS,
@@ -282,20 +306,25 @@ class CameraTransform:
         keeps det = -1 (the paper's ablation "F"). ``center' = R center``, ``size' = s size``.
         Entries where the optional padding ``mask`` (N,) is False stay as they are.
         """
+        check_free_axis(free_axis)
+        check_chirality(chirality)
         Ro = _stack("R_obj", R_obj, (3, 3))
         c = _stack("center", center, (3,))
         sz = _stack("size", size, (3,))
         if not (len(Ro) == len(c) == len(sz)):
             raise ValueError(f"R_obj, center and size must have the same length, got {len(Ro)}, {len(c)}, {len(sz)}")
+        if len(sz) and sz.min() < 0:
+            raise ValueError(f"cuboid sizes must be >= 0 (full side lengths), got {sz[(sz < 0).any(1)][0].tolist()}")
+        err = orthonormality_error(Ro)
+        if np.any(err > 1e-5):
+            i = int(np.argmax(err))
+            raise ValueError(f"R_obj[{i}] is not orthonormal (|R R^T - I| = {err[i]:.2g}): {Ro[i].tolist()}")
         s, Q = self._similarity()
         R_new = Q @ Ro
-        if self.is_mirror:
-            if chirality == "safe":
-                R_new = R_new @ chirality_fix(free_axis)
-            elif chirality != "naive":
-                raise ValueError(f"chirality must be 'safe' or 'naive', got {chirality!r}")
+        if self.is_mirror and chirality == "safe":
+            R_new = R_new @ chirality_fix(free_axis)
         m = _padding(mask, len(c))
-        return (_keep_padding(R_new, Ro, m), _keep_padding(update_points(c, self.R), c, m),
+        return (_keep_padding(R_new, Ro, m), _keep_padding(update_points(c, self.A), c, m),
                 _keep_padding(sz * s, sz, m))
 
     def apply_corners(self, corners: Any, free_axis: int = FREE_AXIS, chirality: Chirality = "safe",
@@ -305,9 +334,11 @@ class CameraTransform:
         Under a chirality-safe mirror the corners are re-ordered, so that corner i equals
         corner i rebuilt from the pose returned by :meth:`apply_cuboids`.
         """
+        check_free_axis(free_axis)
+        check_chirality(chirality)
         c = _stack("corners", corners, (8, 3))
         self._similarity()
-        out = update_points(c, self.R)
+        out = update_points(c, self.A)
         if self.is_mirror and chirality == "safe":
             out = out[:, corner_permutation(free_axis)]
         return _keep_padding(out, c, _padding(mask, len(c)))
@@ -318,14 +349,14 @@ class CameraTransform:
         tw = np.asarray(t_wc, dtype=np.float64)
         if Rw.shape[-2:] != (3, 3) or tw.shape[-1:] != (3,) or Rw.shape[:-2] != tw.shape[:-1]:
             raise ValueError(f"extrinsics must be R (..., 3, 3) and t (..., 3), got {Rw.shape} and {tw.shape}")
-        return self.R @ Rw, tw @ self.R.T
+        return self.A @ Rw, tw @ self.A.T
 
     def apply_gravity(self, g: Any) -> np.ndarray:
         """Gravity / up vector(s) (3,) or (N, 3) in the camera frame -> R g. A vertical mirror turns it upside down."""
         g = np.asarray(g, dtype=np.float64)
         if g.shape[-1:] != (3,):
             raise ValueError(f"gravity must have shape (3,) or (N, 3), got {g.shape}")
-        return g @ self.R.T
+        return g @ self.A.T
 
     def apply_pixels(self, uv: Any, mask: Any = None) -> tuple[np.ndarray, np.ndarray]:
         """Pixels / 2D keypoints (N, 2) -> (uv' (N, 2), visible (N,)).
@@ -378,7 +409,7 @@ class CameraTransform:
 # -- factories ----------------------------------------------------------------
 
 def rotation(cam: Camera, yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0,
-             canvas: CanvasPolicy | Camera = "expand", max_canvas: float = 3.0,
+             canvas: CanvasPolicy | Camera = "expand", max_canvas: float = DEFAULT_MAX_CANVAS,
              on_overflow: Overflow = "error", R: Any = None) -> CameraTransform:
     """Rotate the camera about its optical centre (angles in degrees, conventions.md: camera motion signs).
 
@@ -412,8 +443,8 @@ def mirror(cam: Camera, axis: MirrorAxis = "horizontal") -> CameraTransform:
     return CameraTransform(mirror_matrix(axis), cam, mirrored_camera(cam, axis))
 
 
-def linear(cam: Camera, A: Any, canvas: CanvasPolicy | Camera = "expand", max_canvas: float = 3.0,
-           on_overflow: Overflow = "error") -> CameraTransform:
+def linear(cam: Camera, A: Any, canvas: CanvasPolicy | Camera = "expand",
+           max_canvas: float = DEFAULT_MAX_CANVAS, on_overflow: Overflow = "error") -> CameraTransform:
     """Any invertible linear point transform A about the optical centre (the paper's general linear map).
 
     Points, pixels and images follow exactly; cuboids are refused unless A is a scaled rotation or reflection.

@@ -3,7 +3,7 @@ from .camera import (Camera, check_intrinsics, decompose_projection, resize_matr
                      validate_K)
 from .canvas import expand_canvas, footprint, make_canvas, valid_canvas
 from .cuboids import (EDGES, clip_boxes, clipped_projection_boxes, cuboid_corners, cuboid_similarity,
-                      omni3d_extent, pose_from_corners)
+                      omni3d_extent, omni3d_size, pose_from_corners)
 from .homography import MIN_W, apply_homography, corner_w, exact_flip, homography, may_fall_behind, w_plane
 from .mirrors import (CORNER_SIGNS, FREE_AXIS, check_free_axis, chirality_fix, corner_permutation, mirror_matrix,
                       mirrored_camera)
@@ -15,7 +15,7 @@ __all__ = [
     "validate_K",
     "expand_canvas", "footprint", "make_canvas", "valid_canvas",
     "EDGES", "clip_boxes", "clipped_projection_boxes", "cuboid_corners", "cuboid_similarity", "omni3d_extent",
-    "pose_from_corners",
+    "omni3d_size", "pose_from_corners",
     "MIN_W", "apply_homography", "corner_w", "exact_flip", "homography", "may_fall_behind", "w_plane",
     "INTERPOLATIONS", "Interpolation", "check_interpolation", "inside_canvas",
     "CORNER_SIGNS", "FREE_AXIS", "check_free_axis", "chirality_fix", "corner_permutation", "mirror_matrix",

@@ -1,6 +1,7 @@
 """Validated pinhole camera (conventions.md: frames and pixels): K with skew, image size, pixel-centre convention."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -12,6 +13,8 @@ from .._xp import homogeneous, like, matvec, namespace
 def _as_matrix(name: str, a: Any, shape: tuple[int, ...]) -> np.ndarray:
     if isinstance(a, (str, bytes)) or a is None:
         raise TypeError(f"{name} must be a numeric array of shape {shape}, got {type(a).__name__}")
+    if np.iscomplexobj(a):
+        raise TypeError(f"{name} must be real, got a complex array")
     try:
         m = np.asarray(a, dtype=np.float64)
     except (TypeError, ValueError) as e:
@@ -37,6 +40,14 @@ def check_intrinsics(K: Any) -> Any:
     the first bad matrix. The lower entries are returned exactly 0.
     """
     xp = namespace(K)
+    if xp is np and K.ndim == 2:  # one matrix: the same conditions on Python floats (no array overhead)
+        k = np.asarray(K, dtype=np.float64)
+        (k00, k01, k02), (k10, k11, k12), (k20, k21, k22) = k.tolist()
+        finite = math.isfinite(k00 + k01 + k02 + k10 + k11 + k12 + k20 + k21 + k22) and bool(np.isfinite(k).all())
+        ok = finite and k22 != 0 and abs(k00 * k11 * k22) >= 1e-12 * max(1.0, float(np.abs(k).max())) ** 3
+        ok = ok and abs(k10 / k22) <= 1e-9 * abs(k11 / k22) and abs(k20 / k22) <= 1e-12 and abs(k21 / k22) <= 1e-12
+        if ok and k00 / k22 > 0 and k11 / k22 > 0:
+            return np.array([[k00 / k22, k01 / k22, k02 / k22], [0.0, k11 / k22, k12 / k22], [0.0, 0.0, 1.0]])
     finite = xp.isfinite(K).all(-1).all(-1)
     k22 = K[..., 2:3, 2:3]
     Kn = K / xp.where(k22 == 0, xp.ones_like(k22), k22)

@@ -20,19 +20,53 @@ Overflow = Literal["error", "clamp"]
 
 _MIN_Z = 1e-6
 
+#: Default bound of each expand-canvas side, as a multiple of the source's longer side
+#: (:func:`canvas_limit`). Every combination of yaw, pitch and roll in {-20, 0, 20} degrees, for
+#: FOVs (longer side) of 60-90 degrees and aspects 1:8 to 8:1, needs at most 7.27x (90-degree FOV,
+#: square: yaw = pitch = roll = 20; one angle alone needs <= 2.15x); runaway canvases near 90
+#: degrees (e.g. yaw = pitch = 30 at a 70-degree FOV: 20x; 80-degree FOV: unbounded) are refused.
+DEFAULT_MAX_CANVAS = 8.0
 
-def footprint(cam: Camera, A: np.ndarray) -> np.ndarray:
+
+def check_canvas_policy(canvas: Any, allow_camera: bool = True) -> Any:
+    """``canvas`` if it is 'expand', 'same', 'valid' (or a :class:`Camera` when allowed), else ValueError."""
+    if allow_camera and isinstance(canvas, Camera):
+        return canvas
+    if not isinstance(canvas, str) or canvas not in ("expand", "same", "valid"):
+        extra = " or a Camera" if allow_camera else ""
+        raise ValueError(f"canvas must be 'expand', 'same', 'valid'{extra}, got {canvas!r}")
+    return canvas
+
+
+def check_max_canvas(max_canvas: Any) -> float:
+    """``max_canvas`` as a positive finite float, else ValueError naming it."""
+    if isinstance(max_canvas, (str, bytes, bool)) or not isinstance(max_canvas, (int, float, np.integer, np.floating)):
+        raise ValueError(f"max_canvas must be a positive finite number, got {max_canvas!r}")
+    if not (max_canvas > 0 and math.isfinite(max_canvas)):
+        raise ValueError(f"max_canvas must be a positive finite number, got {max_canvas!r}")
+    return float(max_canvas)
+
+
+def check_overflow(on_overflow: Any) -> str:
+    """``on_overflow`` if it is 'error' or 'clamp', else ValueError naming it."""
+    if not isinstance(on_overflow, str) or on_overflow not in ("error", "clamp"):
+        raise ValueError(f"on_overflow must be 'error' or 'clamp', got {on_overflow!r}")
+    return on_overflow
+
+
+def footprint(cam: Camera, A: np.ndarray, canvas: str = "expand") -> np.ndarray:
     """The source image's outer corners after the point transform A, as (4, 2) pixel
     offsets from the destination principal point (K0 = K with principal point (0, 0)).
 
-    Raises ValueError if a corner ray reaches z <= 0 (the canvas would be unbounded).
+    Raises ValueError if a corner ray reaches z <= 0 (the ``canvas`` named in the message
+    would be unbounded).
     """
     rays = cam.rays(cam.corners()) @ np.asarray(A, dtype=np.float64).T
     z = rays[:, 2]
     if np.any(z <= _MIN_Z):
         raise ValueError(
             "the rotation sends an image corner to or behind the camera plane (z' <= 0), so the "
-            f"'expand' canvas would be unbounded (corner z' = {np.round(z, 4).tolist()}); use a smaller "
+            f"{canvas!r} canvas would be unbounded (corner z' = {np.round(z, 4).tolist()}); use a smaller "
             "rotation or canvas='same'")
     K0 = cam.K.copy()
     K0[:2, 2] = 0.0
@@ -56,34 +90,39 @@ def _centred_camera(cam: Camera, width: int, height: int) -> Camera:
 
 
 def canvas_limit(cam: Camera, max_canvas: float) -> tuple[int, int]:
-    """The largest (W', H') the ``expand`` canvas may take for the bound ``max_canvas``."""
-    return int(math.floor(max_canvas * cam.width)), int(math.floor(max_canvas * cam.height))
+    """The largest (W', H') the ``expand`` canvas may take: each side <= ``max_canvas`` x the source's
+    *longer* side.
+
+    Against the longer side, so a wide or tall camera may turn as far as a square one (see
+    :data:`DEFAULT_MAX_CANVAS` for the envelope the default accepts).
+    """
+    side = int(math.floor(check_max_canvas(max_canvas) * max(cam.width, cam.height)))
+    return side, side
 
 
 def _bound(cam: Camera, w: int, h: int, max_canvas: float, on_overflow: Overflow) -> tuple[int, int]:
+    check_overflow(on_overflow)
     limit_w, limit_h = canvas_limit(cam, max_canvas)
     if w <= limit_w and h <= limit_h:
         return w, h
     if on_overflow == "clamp":
         return min(w, limit_w), min(h, limit_h)
-    if on_overflow != "error":
-        raise ValueError(f"on_overflow must be 'error' or 'clamp', got {on_overflow!r}")
     raise ValueError(
-        f"the 'expand' canvas would be {w}x{h}, over the bound of {max_canvas:g}x the source "
-        f"{cam.width}x{cam.height} ({limit_w}x{limit_h}); raise max_canvas, pass on_overflow='clamp', "
+        f"the 'expand' canvas would be {w}x{h}, over the bound of {max_canvas:g}x the source's longer side "
+        f"({cam.width}x{cam.height}: each side <= {limit_w}); raise max_canvas, pass on_overflow='clamp', "
         "or use a smaller rotation")
 
 
-def expand_canvas(cam: Camera, A: np.ndarray, max_canvas: float = 3.0,
+def expand_canvas(cam: Camera, A: np.ndarray, max_canvas: float = DEFAULT_MAX_CANVAS,
                   on_overflow: Overflow = "error") -> Camera:
     """Smallest canvas centred on the principal point containing the warped source footprint.
 
     ``W' = ceil(2 max|u'|)``, ``H' = ceil(2 max|v'|)`` over the footprint corners, principal point at
-    the canvas centre. ``max_canvas`` bounds each side to that multiple of the source side;
-    beyond it, raise (``on_overflow='error'``) or crop symmetrically (``'clamp'``).
+    the canvas centre. ``max_canvas`` bounds each side to that multiple of the source's longer
+    side (:func:`canvas_limit`); beyond it, raise (``on_overflow='error'``) or crop symmetrically
+    (``'clamp'``).
     """
-    if not (max_canvas > 0 and math.isfinite(max_canvas)):
-        raise ValueError(f"max_canvas must be a positive finite number, got {max_canvas!r}")
+    max_canvas, on_overflow = check_max_canvas(max_canvas), check_overflow(on_overflow)
     w, h = _bound(cam, *expand_size(cam, A), max_canvas, on_overflow)
     return _centred_camera(cam, w, h)
 
@@ -91,7 +130,7 @@ def expand_canvas(cam: Camera, A: np.ndarray, max_canvas: float = 3.0,
 def expand_size(cam: Camera, A: np.ndarray) -> tuple[int, int]:
     """(W', H') of the ``expand`` canvas before any bound: ``ceil(2 max|u'|)``, ``ceil(2 max|v'|)``
     over the footprint corners. Raises ValueError if the canvas is unbounded."""
-    xmax, ymax = np.abs(footprint(cam, A)).max(0)
+    xmax, ymax = np.abs(footprint(cam, A, "expand")).max(0)
     lim = 1e6 * max(cam.width, cam.height)
     if not (xmax < lim and ymax < lim):
         raise ValueError(f"the 'expand' canvas is unbounded (half-size {xmax:.3g}x{ymax:.3g} px)")
@@ -106,7 +145,7 @@ def valid_canvas(cam: Camera, A: np.ndarray) -> Camera:
     the area a*b is maximised over those constraints exactly (single-edge optima and
     pairwise vertices).
     """
-    q = footprint(cam, A)
+    q = footprint(cam, A, "valid")
     d1, d2 = q[1] - q[0], q[2] - q[1]
     if d1[0] * d2[1] - d1[1] * d2[0] < 0:  # make counter-clockwise in (u, v)
         q = q[::-1]
@@ -135,14 +174,14 @@ def valid_canvas(cam: Camera, A: np.ndarray) -> Camera:
 
 
 def make_canvas(cam: Camera, A: np.ndarray, canvas: CanvasPolicy | Camera = "expand",
-                max_canvas: float = 3.0, on_overflow: Overflow = "error") -> Camera:
+                max_canvas: float = DEFAULT_MAX_CANVAS, on_overflow: Overflow = "error") -> Camera:
     """The destination camera for a policy name, or an explicit :class:`Camera` passed through."""
-    if isinstance(canvas, Camera):
+    if isinstance(check_canvas_policy(canvas), Camera):
         return canvas
+    check_max_canvas(max_canvas)
+    check_overflow(on_overflow)
     if canvas == "expand":
         return expand_canvas(cam, A, max_canvas, on_overflow)
     if canvas == "same":
         return cam
-    if canvas == "valid":
-        return valid_canvas(cam, A)
-    raise ValueError(f"canvas must be 'expand', 'same', 'valid' or a Camera, got {canvas!r}")
+    return valid_canvas(cam, A)

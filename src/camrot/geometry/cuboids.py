@@ -1,9 +1,10 @@
 """Oriented cuboids: corners in Omni3D order, and 2D boxes from their clipped projection.
 
-A cuboid is (R_obj (3,3), center (3,), extent (3,)) with ``extent`` the full side lengths
-along the object's own x, y, z axes. Corner i is ``R_obj @ (CORNER_SIGNS[i] * extent / 2) + center``
+A cuboid is (R_obj (3,3), center (3,), size (3,)) with ``size`` the full side lengths
+along the object's own x, y, z axes (conventions.md: mirrors and chirality). Corner i is
+``R_obj @ (CORNER_SIGNS[i] * size / 2) + center``
 (Omni3D / pytorch3d order). Omni3D ``dimensions`` are [W, H, L] with x = L, y = H, z = W,
-so ``extent = dimensions[[2, 1, 0]]`` (see :func:`omni3d_extent`).
+so ``size = dimensions[[2, 1, 0]]`` (see :func:`omni3d_size`).
 """
 from __future__ import annotations
 
@@ -11,29 +12,30 @@ from typing import Any
 
 import numpy as np
 
-from .._xp import cat, is_torch, like, matvec, mT, namespace
+from .._xp import cat, is_torch, like, matvec, namespace
 from .mirrors import CORNER_SIGNS
+from .rotations import similarity_parts
 
 #: The 12 edges of a cuboid in Omni3D corner order.
 EDGES = np.array([[0, 1], [1, 2], [2, 3], [3, 0], [4, 5], [5, 6], [6, 7], [7, 4],
                   [0, 4], [1, 5], [2, 6], [3, 7]])
 
 
-def omni3d_extent(dimensions: Any) -> Any:
-    """Omni3D [W, H, L] (..., 3) -> extent along object (x, y, z) = [L, H, W]."""
+def omni3d_size(dimensions: Any) -> Any:
+    """Omni3D [W, H, L] (..., 3) -> size along object (x, y, z) = [L, H, W]."""
     return dimensions[..., [2, 1, 0]]
 
 
-def cuboid_corners(R: Any, center: Any, extent: Any) -> Any:
-    """Corners (..., 8, 3) of cuboids (R (..., 3, 3), center (..., 3), extent (..., 3))."""
-    xp = namespace(R, center, extent)
+def cuboid_corners(R: Any, center: Any, size: Any) -> Any:
+    """Corners (..., 8, 3) of cuboids (R (..., 3, 3), center (..., 3), size (..., 3))."""
+    xp = namespace(R, center, size)
     signs = CORNER_SIGNS if xp is np else xp.as_tensor(CORNER_SIGNS, dtype=R.dtype, device=R.device)
-    local = signs * (extent[..., None, :] / 2)
+    local = signs * (size[..., None, :] / 2)
     return matvec(R, local) + center[..., None, :]
 
 
 def pose_from_corners(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Recover (R, center, extent) from (N, 8, 3) corners in Omni3D order.
+    """Recover (R, center, size) from (N, 8, 3) corners in Omni3D order.
 
     R is taken as-is from the box edges (its determinant tells chirality; no fix is applied).
     """
@@ -43,9 +45,13 @@ def pose_from_corners(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
     ey = c[..., 3, :] - c[..., 0, :]
     ez = c[..., 4, :] - c[..., 0, :]
     axes = np.stack([ex, ey, ez], -1)
-    extent = np.linalg.norm(axes, axis=-2)
-    R = axes / extent[..., None, :]
-    return R, center, extent
+    size = np.linalg.norm(axes, axis=-2)
+    R = axes / size[..., None, :]
+    return R, center, size
+
+
+#: The name :func:`omni3d_size` had before "size" became the one word for a cuboid's side lengths.
+omni3d_extent = omni3d_size
 
 
 def cuboid_similarity(A: Any) -> tuple[Any, Any]:
@@ -56,14 +62,8 @@ def cuboid_similarity(A: Any) -> tuple[Any, Any]:
     Structure"), so every backend's cuboid update calls this first. s (...) and Q (..., 3, 3)
     are in A's namespace (numpy or torch); a batch is refused if any of its maps is not a similarity.
     """
-    xp = namespace(A)
-    det = xp.linalg.det(A)
-    s = xp.abs(det) ** (1.0 / 3.0)
-    Q = A / s[..., None, None]
-    err = xp.abs(Q @ mT(Q) - like(np.eye(3), Q))
-    worst = xp.amax(xp.amax(err, -1), -1)
-    tol = max(1e-9, 100 * float(xp.finfo(Q.dtype).eps))  # 1e-9 in float64, ~1e-5 in float32
-    if not bool((worst <= tol).all()):
+    s, Q, ok = similarity_parts(A)
+    if not bool(ok.all()):
         raise ValueError("a cuboid does not stay a cuboid under a non-similarity linear map (shear or "
                          "non-uniform scale; see the paper's appendix 'Loss of Cuboid Structure'); "
                          "transform its corners with apply_points instead")

@@ -13,6 +13,7 @@ import numpy as np
 
 from .._xp import is_torch, like, matvec, mT, namespace
 from .homography import w_plane
+from .rotations import similarity_parts
 
 
 def plane_parts(abc: Any, width: int, height: int, dtype: Any = np.float32) -> tuple[Any, Any]:
@@ -72,11 +73,8 @@ def update_disparity(d: Any, w: Any, out: Any = None) -> Any:
 def linear_parts(A: np.ndarray) -> tuple[float | None, np.ndarray]:
     """(s, Q) with A = s Q, Q orthogonal, if A is a scaled orthogonal map; else (None, A)."""
     A = np.asarray(A, dtype=np.float64)
-    s = abs(np.linalg.det(A)) ** (1.0 / 3.0)
-    Q = A / s
-    if np.abs(Q @ Q.T - np.eye(3)).max() <= 1e-9:
-        return float(s), Q
-    return None, A
+    s, Q, ok = similarity_parts(A)
+    return (float(s), Q) if ok else (None, A)
 
 
 def update_normals(n: Any, A: Any) -> Any:

@@ -61,6 +61,13 @@ def check_free_axis(free_axis: Any) -> int:
     return int(free_axis)
 
 
+def check_chirality(chirality: Any) -> str:
+    """``chirality`` if it is 'safe' or 'naive' (the paper's ablation "F"), else ValueError naming it."""
+    if not isinstance(chirality, str) or chirality not in ("safe", "naive"):
+        raise ValueError(f"chirality must be 'safe' or 'naive', got {chirality!r}")
+    return chirality
+
+
 def chirality_fix(free_axis: int = FREE_AXIS) -> np.ndarray:
     """D = diag with -1 on the object's free axis (neither gravity nor heading).
 

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .._xp import mT, namespace
+from .._xp import like, mT, namespace
 
 
 def _elementary(axis: int, angle: Any) -> Any:
@@ -70,6 +70,23 @@ def camera_rotation(yaw: Any = 0.0, pitch: Any = 0.0, roll: Any = 0.0, degrees: 
     Accepts scalars or arrays (numpy or torch) of equal shape; returns (..., 3, 3).
     """
     return mT(camera_orientation(yaw, pitch, roll, degrees))
+
+
+def orthonormality_error(R: Any) -> Any:
+    """``max |R R^T - I|`` (...) of matrices R (..., 3, 3); numpy or torch."""
+    xp = namespace(R)
+    err = xp.abs(R @ mT(R) - like(np.eye(3), R))
+    return xp.amax(xp.amax(err, -1), -1)
+
+
+def similarity_parts(A: Any) -> tuple[Any, Any, Any]:
+    """(s, Q, ok) with ``A = s Q``, ``s = |det A|^(1/3)``, and ok (...) True where Q is orthogonal
+    (A a scaled rotation or reflection): to 1e-9 in float64, ~1e-5 in float32. A (..., 3, 3), numpy or torch."""
+    xp = namespace(A)
+    s = xp.abs(xp.linalg.det(A)) ** (1.0 / 3.0)
+    Q = A / s[..., None, None]
+    tol = max(1e-9, 100 * float(xp.finfo(Q.dtype).eps))
+    return s, Q, orthonormality_error(Q) <= tol
 
 
 def is_rotation(R: np.ndarray, tol: float = 1e-6) -> bool:
