@@ -3,10 +3,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 torch = pytest.importorskip("torch")
 
 import camrot.torch as ct  # noqa: E402
+from camrot.torch import sampling  # noqa: E402
 from camrot.geometry.dense import update_depth  # noqa: E402
 from test_torch_parity import nyu_batch, to_bchw  # noqa: E402
 
@@ -62,3 +65,22 @@ def test_a_map_in_the_swapped_size_is_refused_with_the_order_named(nyu):
     assert T.src_size == (w, h) == T.dst_size
     with pytest.raises(ValueError, match=r"\(width, height\).*swapped"):
         T.warp_image(torch.zeros(4, 3, w, h))
+
+
+@settings(max_examples=40, deadline=None)
+@given(w=st.integers(3, 90), h=st.integers(3, 70), cw=st.integers(3, 90), ch=st.integers(3, 70),
+       yaw=st.floats(-80, 80), pitch=st.floats(-40, 40), roll=st.floats(-180, 180), mirror=st.booleans(),
+       tile=st.sampled_from([7, 64, 1000, 1 << 16]), f=st.floats(0.4, 3.0))
+def test_the_cpu_grid_loop_equals_the_batched_path(w, h, cw, ch, yaw, pitch, roll, mirror, tile, f):
+    """Row blocks of any size, canvases that see behind the camera or not: the CPU loop's grid, w and
+    valid mask are bit for bit the batched (device) path's and valid_from_grid's."""
+    K = torch.tensor([[f * w, 0.3, w / 2 - 0.7], [0.0, f * w * 1.1, h / 2 + 0.4], [0.0, 0.0, 1.0]],
+                     dtype=torch.float64)[None]
+    T = ct.rotation(K, (w, h), yaw, pitch, roll, mirror=mirror, canvas=(cw, ch))
+    behind = T._behind_possible()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(sampling, "_TILE_PIXELS", tile)
+        g, wm, valid = ct.homography_grid(T.H_inv, T.src_size, T.dst_size, torch.float32, behind)
+    gb, wb, none = ct.homography_grid(T.H_inv, T.src_size, T.dst_size, torch.float32, True, batched=True)
+    assert none is None and torch.equal(wm, wb) and torch.equal(valid, sampling.valid_from_grid(gb))
+    assert torch.equal(g, gb)

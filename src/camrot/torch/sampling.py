@@ -110,21 +110,23 @@ def homography_grid(H_inv: torch.Tensor, src_size: Sequence[int], dst_size: Sequ
     # the separable parts on numpy (small arrays: less fixed cost); their sums are plane_map's, bit for bit
     abc = grid_planes(H_inv.detach().numpy(), src_size)
     vs, us = (torch.from_numpy(p) for p in plane_parts(abc, wd, hd, _NP[dtype]))
-    for b in range(B):
+    tile = (gxy, slack, *gxy.unbind(0))
+    for wb, pb, ok, vw, uw, vxy, uxy in zip(wm.unbind(0), pairs.unbind(0), valid.unbind(0), vs[:, 2].unbind(0),
+                                            us[:, 2].unbind(0), vs[:, :2].unbind(0), us[:, :2].unbind(0)):
         for r0 in range(0, hd, rows):
             n = min(rows, hd - r0)
-            g, sl, wb = gxy[:, :n], slack[:n], wm[b, r0:r0 + n]
-            gx, gy = g.unbind(0)
-            torch.add(vs[b, 2, r0:r0 + n], us[b, 2], out=wb)
-            torch.add(vs[b, :2, r0:r0 + n], us[b, :2], out=g)
-            g.div_(wb)
+            g, sl, gx, gy = tile if n == rows else (gxy.narrow(1, 0, n), slack.narrow(0, 0, n), *gxy.narrow(1, 0, n).unbind(0))
+            w_rows = wb.narrow(0, r0, n)
+            torch.add(vw.narrow(0, r0, n), uw, out=w_rows)
+            torch.add(vxy.narrow(1, r0, n), uxy, out=g)
+            g.div_(w_rows)
             if behind:
-                g.clamp_(-FAR, FAR).masked_fill_(wb <= 0, -FAR)
-            torch.complex(gx, gy, out=pairs[b, r0:r0 + n])
+                g.clamp_(-FAR, FAR).masked_fill_(w_rows <= 0, -FAR)
+            torch.complex(gx, gy, out=pb.narrow(0, r0, n))
             # valid: max(|x|, |y|) < 1, as 1 - max clamped at 0 and read as bool (float -> bool is fast)
             g.abs_()
             torch.maximum(gx, gy, out=sl)
-            valid[b, r0:r0 + n].copy_(sl.neg_().add_(1.0).clamp_(min=0))
+            ok.narrow(0, r0, n).copy_(sl.neg_().add_(1.0).clamp_(min=0))
     return torch.view_as_real(pairs), wm, valid
 
 
