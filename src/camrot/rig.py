@@ -28,7 +28,7 @@ from typing import Any, Iterator, Mapping, Sequence
 import numpy as np
 
 from .geometry.camera import Camera
-from .geometry.canvas import CanvasPolicy, Overflow
+from .geometry.canvas import DEFAULT_MAX_CANVAS, CanvasPolicy, Overflow
 from .geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners
 from .geometry.dense import update_depth
 from .geometry.homography import apply_homography
@@ -510,7 +510,7 @@ def moved_pixel_depth(T: CameraTransform, uv: Any, depth: Any) -> tuple[np.ndarr
 # -- factories and the random policy ----------------------------------------------------------------
 
 def rig_rotation(rig: Rig, angles: Mapping[str, Sequence[float] | Mapping[str, float]],
-                 canvas: CanvasPolicy = "expand", max_canvas: float = 3.0,
+                 canvas: CanvasPolicy = "expand", max_canvas: float = DEFAULT_MAX_CANVAS,
                  on_overflow: Overflow = "error") -> RigTransform:
     """A rig transform from per-camera angles: ``{name: (yaw, pitch, roll)}`` or ``{name: {'yaw': ...}}``
     (degrees, conventions.md: camera motion signs). Cameras left out stay unchanged."""
@@ -537,7 +537,7 @@ class RandomRigRotation:
     """
 
     def __init__(self, yaw: AngleRange = 0.0, pitch: AngleRange = 0.0, roll: AngleRange = 0.0, p: float = 1.0,
-                 shared: bool = False, canvas: CanvasPolicy = "expand", max_canvas: float = 3.0,
+                 shared: bool = False, canvas: CanvasPolicy = "expand", max_canvas: float = DEFAULT_MAX_CANVAS,
                  on_overflow: Overflow = "error", box_mode: BoxMode = "keep_yaw", error_tol: float = 1e-6,
                  seed: int | None = None) -> None:
         self.policy = RandomCameraRotation(yaw=yaw, pitch=pitch, roll=roll, p=p, canvas=canvas,
