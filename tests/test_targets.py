@@ -244,3 +244,32 @@ def test_depth_fill_and_float64():
     idx, ok = _nearest_index(T)
     ray_back = T.inverse().apply_points(_rays_dst(T)[ok])
     np.testing.assert_allclose(z64[ok], z.ravel()[idx[ok]] / ray_back[:, 2], rtol=1e-12)
+
+
+def test_apply_points_into_a_reused_buffer_and_in_place():
+    T = camrot.rotation(CAM, yaw=7, pitch=-3, roll=2)
+    X = RNG.normal(size=(5000, 3)).astype(np.float32) * 20
+    ref = X.astype(np.float64) @ camrot.geometry.camera_rotation(7, -3, 2).T  # the closed-form point transform
+    buf = np.empty_like(X)
+    keep = X.copy()
+    out = T.apply_points(X, out=buf)
+    assert out is buf and out.dtype == np.float32 and np.array_equal(X, keep)
+    np.testing.assert_allclose(out, ref, rtol=0, atol=1e-4)
+    Y = X.copy()
+    assert T.apply_points(Y, out=Y) is Y
+    np.testing.assert_array_equal(Y, buf)
+    m = RNG.random(5000) > 0.3
+    out = T.apply_points(X, mask=m, out=np.empty_like(X))
+    np.testing.assert_array_equal(out[~m], X[~m])
+    np.testing.assert_allclose(out[m], ref[m], rtol=0, atol=1e-4)
+    for bad in (np.empty((5000, 3)), np.empty((4999, 3), np.float32), np.empty((3, 5000), np.float32).T):
+        with pytest.raises(ValueError, match="out must be"):
+            T.apply_points(X, out=bad)
+    for v in (np.nan, np.inf):  # the finite check on the result still refuses bad input
+        Z = X.copy()
+        Z[1234, 1] = v
+        with pytest.raises(ValueError, match="points must be finite"):
+            T.apply_points(Z, out=buf)
+        with pytest.raises(ValueError, match="points must be finite"):
+            T.apply_points(Z, out=Z)
+        assert np.isnan(Z[1234, 1]) or np.isinf(Z[1234, 1])  # refused before any write
