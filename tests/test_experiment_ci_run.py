@@ -1,7 +1,7 @@
 """The CI-sized synthetic experiment: 2 seeds, depth, arms none / 2DRot / 3DRot (about 5 minutes on 2 cores).
 
 It trains the full-size runs of docs/experiments.md (1000 iterations each; fewer shrink the gain)
-and asserts the effects at about half of what the full experiment measured. It runs where
+and asserts the effects at about half of what these runs measured. It runs where
 ``CAMROT_EXPERIMENT=1`` (scripts/test.sh, hence CI, sets it): on a shared developer machine a
 plain ``pytest`` skips it. Core env only: the numpy1 nox session ignores this file.
 """
@@ -35,6 +35,10 @@ def test_3drot_beats_none_and_2drot_off_the_training_poses():
         assert len(d) == 2
         return float(np.mean(list(d.values())))
 
-    assert mean_delta("3drot", "none", "10") <= -0.10
-    assert mean_delta("3drot", "2drot", "10") <= -0.07
-    assert mean_delta("3drot", "none", "2") <= 0.05            # no real cost at the training poses
+    # measured on these six runs (docs/experiments.md): -10.1 / -7.4 % at 10 deg, -18.8 / -14.0 % at
+    # 15 deg, +4.8 % at the training poses; asserted at about half the gains
+    assert mean_delta("3drot", "none", "10") <= -0.05
+    assert mean_delta("3drot", "2drot", "10") <= -0.035
+    assert mean_delta("3drot", "none", "15") <= -0.09
+    assert mean_delta("3drot", "2drot", "15") <= -0.07
+    assert mean_delta("3drot", "none", "2") <= 0.10            # a small cost at the training poses

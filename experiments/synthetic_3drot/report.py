@@ -89,7 +89,7 @@ def plot(runs: list[dict], task: str, path: Path, metric: str | None = None) -> 
     ax.text(0.2, ax.get_ylim()[1], "train\nposes", va="top", fontsize=7, color="0.4")
     ax.set_xlabel("test camera tilt: pitch, roll ~ U(±t) degrees")
     ax.set_ylabel(metric + (" (cm)" if metric == "TRANS" else ""))
-    ax.set_title(f"synthetic rooms, {task}: trained at ±2°", fontsize=9)
+    ax.set_title(f"synthetic rooms, {task}: trained at ±2°; bands: seed min to max", fontsize=9)
     ax.set_xticks(x)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
