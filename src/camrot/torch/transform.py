@@ -27,7 +27,7 @@ from ..geometry.camera import Camera
 from ..geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners, cuboid_similarity
 from ..geometry.dense import update_depth, update_disparity, update_normals, update_points
 from ..geometry.homography import apply_homography, exact_flip, homography, may_fall_behind
-from ..geometry.mirrors import FREE_AXIS, chirality_fix, corner_permutation
+from ..geometry.mirrors import FREE_AXIS, check_chirality, check_free_axis, chirality_fix, corner_permutation
 from ..geometry.sampling import Interpolation, check_interpolation, inside_canvas
 from ._workspace import scratch
 from .sampling import GridSampler, dense_input, homography_grid
@@ -122,6 +122,11 @@ class BatchedCameraTransform:
     def K(self) -> torch.Tensor:
         """(B, 3, 3) destination intrinsics (the new cameras)."""
         return self.K_dst
+
+    @property
+    def A(self) -> torch.Tensor:
+        """(B, 3, 3) point transforms, the general linear map (``R``; as :attr:`camrot.CameraTransform.A`)."""
+        return self.R
 
     def __len__(self) -> int:
         return self.batch_size
@@ -336,11 +341,10 @@ class BatchedCameraTransform:
         (:func:`camrot.geometry.mirrors.chirality_fix`), so det stays +1; ``center' = R center``,
         ``size' = s size``. Padded entries (``mask`` False) stay as they are.
         """
+        free_axis, chirality = check_free_axis(free_axis), check_chirality(chirality)
         Ro = self._sparse("R_obj", R_obj, (3, 3))
         c = self._sparse("center", center, (3,))
         sz = self._sparse("size", size, (3,))
-        if chirality not in ("safe", "naive"):
-            raise ValueError(f"chirality must be 'safe' or 'naive', got {chirality!r}")
         scale, Q = cuboid_similarity(self.R.to(Ro.dtype))
         R_new = Q[:, None] @ Ro
         if chirality == "safe":
@@ -357,6 +361,7 @@ class BatchedCameraTransform:
         :func:`camrot.geometry.mirrors.corner_permutation`, so corner i equals corner i rebuilt
         from the pose of :meth:`apply_cuboids`.
         """
+        free_axis, chirality = check_free_axis(free_axis), check_chirality(chirality)
         c = self._sparse("corners", corners, (8, 3))
         out = update_points(c, self.R[:, None])
         if chirality == "safe":
