@@ -81,6 +81,26 @@ def test_transforms_equal_the_core_policy_build(batch):
         np.testing.assert_allclose(T.K_dst[b].numpy(), Tc.dst.K, atol=1e-9)
 
 
+def test_the_default_canvas_is_the_core_policys(batch):
+    """Both RandomCameraRotation classes default to the 'expand' canvas: for one sample the torch
+    policy's transform is the core default policy's (a batch that does not fire keeps its canvas)."""
+    aug, core = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, mirror=0.5), camrot.RandomCameraRotation(
+        yaw=10, pitch=5, roll=5, mirror=0.5)
+    assert aug.canvas == core.canvas == "expand" and aug.max_canvas == core.max_canvas
+    h, w = batch["image"].shape[-2:]
+    for seed in range(3):
+        prm = aug.sample_params(1, dtype=torch.float64, generator=torch.Generator().manual_seed(seed))
+        T = aug.build(batch["K"][:1], (w, h), prm)
+        p = camrot.RandomCameraRotation.Params(bool(prm["fired"][0]), float(prm["yaw"][0]), float(prm["pitch"][0]),
+                                               float(prm["roll"][0]), bool(prm["mirrored"][0]))
+        Tc = core.build(camrot.Camera(batch["K"][0].numpy(), w, h), p)
+        assert T.dst_size == Tc.dst_size
+        np.testing.assert_allclose(T.K_dst[0].numpy(), Tc.dst.K, atol=1e-9)
+        np.testing.assert_allclose(T.H[0].numpy(), Tc.H, atol=1e-9, rtol=1e-12)
+    out, T = ct.RandomCameraRotation(yaw=10, p=0.0)({"image": batch["image"][:1], "K": batch["K"][:1]})
+    assert T.dst_size == (w, h) and torch.equal(out["image"], batch["image"][:1])
+
+
 def test_forward_updates_every_key(batch):
     aug = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, mirror=0.5, canvas=(600, 400), seed=0)
     out, T = aug(batch)
