@@ -22,7 +22,7 @@ import numpy as np
 
 from .backends import remap as rmb
 from .geometry.camera import Camera, _as_matrix
-from .geometry.canvas import _bound, centred_intrinsics
+from .geometry.canvas import DEFAULT_MAX_CANVAS, _bound, centred_intrinsics, check_max_canvas
 from .geometry.cuboids import EDGES, clip_boxes, clip_segments_near, cuboid_corners
 from .geometry.dense import update_depth, update_disparity, update_normals, update_points
 from .geometry.models import CameraModel, Pinhole, as_model, largest_centred_rect, rotated_extent
@@ -408,16 +408,15 @@ def _centred(model: CameraModel, width: int, height: int) -> CameraModel:
     return model.with_camera(centred_intrinsics(model.K, width, height), width, height)
 
 
-def expand_model_canvas(src: CameraModel, out: CameraModel, R: np.ndarray, max_canvas: float = 3.0,
+def expand_model_canvas(src: CameraModel, out: CameraModel, R: np.ndarray, max_canvas: float = DEFAULT_MAX_CANVAS,
                         on_overflow: str = "error") -> CameraModel:
     """``out`` recentred on the smallest canvas that holds the rotated source field of view.
 
     The source border and an interior grid are unprojected, rotated and projected by ``out``
     (:func:`~camrot.geometry.models.rotated_extent`); ``W' = ceil(2 max|u'|)``, likewise H', bounded by
-    ``max_canvas`` x the source side as for the pinhole ``expand`` canvas.
+    ``max_canvas`` as for the pinhole ``expand`` canvas (:func:`camrot.geometry.canvas.canvas_limit`).
     """
-    if not (max_canvas > 0 and math.isfinite(max_canvas)):
-        raise ValueError(f"max_canvas must be a positive finite number, got {max_canvas!r}")
+    max_canvas = check_max_canvas(max_canvas)
     p = rotated_extent(src, out, R)
     xmax, ymax = np.abs(p).max(0)
     w = max(1, int(math.ceil(2 * xmax - 1e-6)))
@@ -451,7 +450,7 @@ def valid_model_canvas(src: CameraModel, out: CameraModel, R: np.ndarray) -> Cam
 
 def model_rotation(model: CameraModel | Camera, yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0,
                    canvas: ModelCanvas | CameraModel | Camera = "expand", output: Output | CameraModel | None = None,
-                   focal: float | None = None, max_canvas: float = 3.0, on_overflow: str = "error",
+                   focal: float | None = None, max_canvas: float = DEFAULT_MAX_CANVAS, on_overflow: str = "error",
                    R: Any = None) -> ModelTransform:
     """Rotate a camera of any model about its optical centre (angles in degrees, conventions.md signs).
 
