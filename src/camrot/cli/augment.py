@@ -36,6 +36,7 @@ import numpy as np
 
 from .. import policy as policies
 from ..adapters.kitti import transform_frame
+from ..geometry.canvas import DEFAULT_MAX_CANVAS
 from ..io import kitti
 from ..io.datasets import kitti_root, omni3d_json, open_dataset
 from ..io.files import atomic_write
@@ -443,8 +444,9 @@ def register(subparsers: Any) -> None:
                    "offline, an unrotated copy only duplicates the original)")
     p.add_argument("--mirror", type=probability, help="probability of a chirality-safe horizontal mirror")
     p.add_argument("--canvas", choices=("expand", "same", "valid"), default="expand")
-    p.add_argument("--max-canvas", type=positive_float, default=3.0,
-                   help="canvas bound, x source size; clamped (default 3)")
+    p.add_argument("--max-canvas", type=positive_float, default=DEFAULT_MAX_CANVAS,
+                   help=f"canvas bound: each side <= this x the source's longer side; clamped "
+                   f"(default {DEFAULT_MAX_CANVAS:g})")
     p.add_argument("--lidar", choices=("camera", "rig"), default="camera",
                    help="KITTI LiDAR: 'camera' keeps the points and updates Tr_velo_to_cam; 'rig' rotates them")
     p.add_argument("--no-sidecar", action="store_true", help="KITTI: no label_3d/*.json with full rotations")

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from ..geometry.canvas import canvas_limit, expand_size
+from ..geometry.canvas import DEFAULT_MAX_CANVAS, canvas_limit, expand_size
 from ..geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners
 from ..geometry.rotations import camera_rotation
 from ..io.datasets import FORMATS, Sample, open_dataset
@@ -325,7 +325,7 @@ def run_check(path: str, fmt: str | None = None, samples: int = 50, transforms: 
     ds = open_dataset(path, fmt)
     fmt = ds.fmt
     if args is None:
-        args = argparse.Namespace(yaw=None, pitch=None, roll=None, mirror=None, canvas="expand", max_canvas=3.0,
+        args = argparse.Namespace(yaw=None, pitch=None, roll=None, mirror=None, canvas="expand", max_canvas=DEFAULT_MAX_CANVAS,
                                   seed=seed)
     aug = _policy(args, fmt)
     keys = list(ds.keys)
@@ -515,7 +515,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--roll", type=finite_float)
     p.add_argument("--mirror", type=probability, help="mirror probability (default 0.5)")
     p.add_argument("--canvas", choices=("expand", "same", "valid"), default="expand")
-    p.add_argument("--max-canvas", type=positive_float, default=3.0, help="canvas bound, x source size (default 3)")
+    p.add_argument("--max-canvas", type=positive_float, default=DEFAULT_MAX_CANVAS,
+                   help=f"canvas bound: each side <= this x the source's longer side (default {DEFAULT_MAX_CANVAS:g})")
     p.add_argument("--tol-px", type=positive_float, default=1e-3, help="reprojection tolerance in px (default 1e-3)")
     p.add_argument("--json", nargs="?", const="-", metavar="PATH", type=writable_file,
                    help="machine-readable report: to stdout (no PATH) or to PATH (the table still prints)")

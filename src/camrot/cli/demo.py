@@ -422,7 +422,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--naive-angles", type=finite_float, nargs=3, default=(8.0, 4.0, 10.0), metavar=("YAW", "PITCH", "ROLL"),
                    help="angles of the naive-vs-3DRot comparison (default 8 4 10)")
     p.add_argument("--canvas", choices=("expand", "same", "valid"), default="expand")
-    p.add_argument("--max-canvas", type=positive_float, default=4.0, help="canvas bound (x source size), clamped (default 4)")
+    p.add_argument("--max-canvas", type=positive_float, default=4.0, help="canvas bound (x the source's longer side), clamped (default 4)")
     p.add_argument("--frames", type=nonnegative_int, default=48, help="sweep frames (0: no animation)")
     p.add_argument("--fps", type=positive_float, default=12.0)
     p.add_argument("--no-mp4", action="store_true", help="skip the MP4 even if imageio-ffmpeg is installed")
