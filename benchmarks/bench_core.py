@@ -7,8 +7,15 @@ Prints one table, the goal next to each ratio:
 at 640x480 and 1242x375 (the goals), then the same ratios over an image-size sweep up to 1920x1080.
 Each camrot timing builds its transform once per sample (as a data loader does); the KITTI sample
 writes its float32 points into a buffer reused across samples. The thread count and the machine's
-load are printed: ratios are only comparable within one run. Run:
-python benchmarks/bench_core.py [--repeats N] [--sweep]
+load are printed: ratios are only comparable within one run.
+
+RGB + depth in one sampling pass was measured and rejected on the CPU: building the map once
+(cv2.transform of the pixel grid, two divisions, cv2.convertMaps to fixed point) costs about twice
+the two cv2.warpPerspective calls it would replace (they generate their maps internally, block by
+block), and one remap of a stacked image cannot mix bilinear RGB with nearest depth. The NYU
+sample's floor is therefore the two warps plus the depth value update (~0.17 ms at 640x480 quiet).
+Run:
+python benchmarks/bench_core.py [--repeats N] [--no-sweep]
 """
 from __future__ import annotations
 
@@ -102,7 +109,8 @@ def measure(W: int, H: int, repeats: int, rng: np.random.Generator) -> tuple[dic
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=200)
-    ap.add_argument("--sweep", action="store_true", help="also 1024x768, 1280x720 and 1920x1080")
+    ap.add_argument("--no-sweep", action="store_true",
+                    help="only the two goal sizes (no 1024x768, 1280x720, 1920x1080)")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     rng = np.random.default_rng(0)
@@ -111,7 +119,7 @@ def main() -> None:
           f"load average {load:.1f} (ratios are comparable only within one run)")
     names = {"image": "warp_image / cv2.warpPerspective", "nyu": "NYU sample (RGB+depth+update) / 2 raw warps",
              "kitti": "KITTI sample (RGB+120k pts+20 cuboids) / raw RGB"}
-    sizes = [(640, 480), (1242, 375)] + ([(1024, 768), (1280, 720), (1920, 1080)] if args.sweep else [])
+    sizes = [(640, 480), (1242, 375)] + ([] if args.no_sweep else [(1024, 768), (1280, 720), (1920, 1080)])
     print(f"\n{'size':>9}  {'case':<46} {'camrot ms':>9} {'base ms':>8} {'ratio':>6} {'goal':>6}")
     breakdown = {}
     for W, H in sizes:

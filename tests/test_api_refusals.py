@@ -31,10 +31,10 @@ CAM = camrot.Camera(K, 640, 480)
     (dict(max_canvas="3"), ValueError, "max_canvas must be a positive"),
     (dict(free_axis=5), ValueError, "free_axis must be 0, 1 or 2"),
     (dict(free_axis=1.0), ValueError, "free_axis must be 0, 1 or 2"),
-    (dict(chirality="x"), ValueError, "chirality must be 'safe' or 'naive'"),
+    (dict(chirality="x"), ValueError, "chirality must be one of"),
     (dict(seed=-1), ValueError, "seed must be >= 0"),
     (dict(seed=1.5), TypeError, "seed must be a non-negative int"),
-    (dict(on_overflow="x"), ValueError, "on_overflow must be 'error' or 'clamp'"),
+    (dict(on_overflow="x"), ValueError, "on_overflow must be one of"),
     (dict(canvas=CAM), ValueError, "canvas must be 'expand', 'same', 'valid',"),
     (dict(p="1"), TypeError, "p must be a probability"),
 ])
@@ -57,7 +57,7 @@ def test_policy_settings_are_read_only_and_keys_must_be_integers():
 
 
 def test_rotation_checks_on_overflow_and_the_bound_without_an_overflow():
-    with pytest.raises(ValueError, match="on_overflow must be 'error' or 'clamp'"):
+    with pytest.raises(ValueError, match="on_overflow must be one of"):
         camrot.rotation(CAM, yaw=1, on_overflow="x")
     with pytest.raises(ValueError, match="on_overflow"):
         camrot.linear(CAM, np.eye(3), on_overflow="x")

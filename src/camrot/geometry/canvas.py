@@ -14,6 +14,7 @@ import numpy as np
 
 from .._xp import is_torch
 from .camera import Camera
+from .sampling import check_choice
 
 CanvasPolicy = Literal["expand", "same", "valid"]
 Overflow = Literal["error", "clamp"]
@@ -49,9 +50,7 @@ def check_max_canvas(max_canvas: Any) -> float:
 
 def check_overflow(on_overflow: Any) -> str:
     """``on_overflow`` if it is 'error' or 'clamp', else ValueError naming it."""
-    if not isinstance(on_overflow, str) or on_overflow not in ("error", "clamp"):
-        raise ValueError(f"on_overflow must be 'error' or 'clamp', got {on_overflow!r}")
-    return on_overflow
+    return check_choice("on_overflow", on_overflow, ("error", "clamp"))
 
 
 def footprint(cam: Camera, A: np.ndarray, canvas: str = "expand") -> np.ndarray:

@@ -7,6 +7,7 @@ import numpy as np
 
 from .._xp import is_torch
 from .camera import Camera
+from .sampling import check_choice
 
 MirrorAxis = Literal["horizontal", "vertical"]
 
@@ -63,9 +64,7 @@ def check_free_axis(free_axis: Any) -> int:
 
 def check_chirality(chirality: Any) -> str:
     """``chirality`` if it is 'safe' or 'naive' (the paper's ablation "F"), else ValueError naming it."""
-    if not isinstance(chirality, str) or chirality not in ("safe", "naive"):
-        raise ValueError(f"chirality must be 'safe' or 'naive', got {chirality!r}")
-    return chirality
+    return check_choice("chirality", chirality, ("safe", "naive"))
 
 
 def chirality_fix(free_axis: int = FREE_AXIS) -> np.ndarray:

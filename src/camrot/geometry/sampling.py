@@ -12,11 +12,16 @@ Interpolation = Literal["nearest", "bilinear", "bicubic"]
 INTERPOLATIONS: tuple[str, ...] = ("nearest", "bilinear", "bicubic")
 
 
+def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
+    """``value`` if it is one of the strings ``choices``, else a ValueError naming ``name`` and them."""
+    if not isinstance(value, str) or value not in choices:
+        raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")
+    return value
+
+
 def check_interpolation(interpolation: Any) -> str:
     """``interpolation`` if it is one of :data:`INTERPOLATIONS`, else ValueError naming it."""
-    if not isinstance(interpolation, str) or interpolation not in INTERPOLATIONS:
-        raise ValueError(f"interpolation must be one of {list(INTERPOLATIONS)}, got {interpolation!r}")
-    return interpolation
+    return check_choice("interpolation", interpolation, INTERPOLATIONS)
 
 
 def inside_canvas(uv: Any, width: int, height: int) -> Any:
