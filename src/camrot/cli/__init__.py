@@ -27,10 +27,18 @@ def build_parser() -> argparse.ArgumentParser:
                 raise
             continue
         mod.register(sub)
-    for sp in sub.choices.values():  # -v also after the subcommand (it adds to the count before it)
+    _verbose_everywhere(sub)
+    return p
+
+
+def _verbose_everywhere(sub: argparse._SubParsersAction) -> None:
+    """-v also after a subcommand (and a sub-subcommand); it adds to the count given before it."""
+    for sp in sub.choices.values():
         sp.add_argument("-v", "--verbose", action="count", default=argparse.SUPPRESS,
                         help="more detail (-vv for debug)")
-    return p
+        for a in sp._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                _verbose_everywhere(a)
 
 
 def main(argv: list[str] | None = None) -> int:
