@@ -45,6 +45,10 @@ def test_torch_matches_core(model):
         same = np.isclose(zt[b], ref, rtol=1e-6, atol=0)  # nearest picks may differ exactly on pixel edges
         assert same.mean() > 0.995
         assert (lt[b] == T.warp_segmentation(lab[b], fill=255)).mean() > 0.995
+    rt = bt.warp_range(torch.from_numpy(z)).numpy()
+    for b, T in enumerate(Ts):
+        assert np.isclose(rt[b], T.warp_range(z[b]), rtol=1e-6, atol=0).mean() > 0.995
+        assert not np.array_equal(T.range_factor, np.ones_like(T.range_factor))
 
 
 def test_batch_needs_one_size():

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import camrot
+from camrot.backends.remap import remap
 from camrot.geometry.cuboids import EDGES, clipped_projection_boxes, cuboid_corners
 from camrot.geometry.homography import apply_homography
 from camrot.geometry.models import DoubleSphere, KannalaBrandt, Pinhole, RadialPoly, RadTan, Unified
@@ -67,9 +68,15 @@ def test_warp_matches_direct_render(scene, sources, name, canvas):
     zw = T.warp_depth(z)
     rel = np.abs(zw[m] - z_t[m]) / np.abs(z_t[m])
     assert np.median(rel) < 1e-3, np.median(rel)
-    # range is unchanged by the rotation: only nearest sampling separates it from the truth
-    rr = np.abs(T.warp_range(rng)[m] - rng_t[m]) / rng_t[m]
-    assert np.median(rr) < 4e-3, np.median(rr)
+    # range goes through the z-depth rule (sampled as is beyond 80 deg from the source axis)
+    rw = T.warp_range(rng)
+    rr = np.abs(rw[m] - rng_t[m]) / rng_t[m]
+    assert np.median(rr) < 1e-3, np.median(rr)
+    d, _ = T.dst.grid_rays()
+    s_z = (d @ T.R)[..., 2]
+    both = m & (s_z > 0.2) & (zw > 0)  # inside 78 deg of the source axis: range' = z' / z_dst
+    assert both.mean() > 0.05
+    assert np.allclose(rw[both], zw[both] / d[..., 2][both], rtol=1e-5)
     # the oracle discriminates: the unrotated image is far from the truth
     if canvas == "same":
         assert np.median(np.abs(img - img_t)[m] * 255) > 5
@@ -82,7 +89,7 @@ def test_depth_value_rule_is_needed(scene, sources, name):
     T = model_rotation(MODELS[name], yaw=25, canvas="same")
     _, z_t, _ = _truth(scene, T)
     m = _interior(T, z_t)
-    raw = T.warp_range(z)  # nearest, no update
+    raw = remap(z, T.map, "nearest")  # nearest, no update
     assert np.median(np.abs(raw[m] - z_t[m]) / np.abs(z_t[m])) > 1e-2
     assert np.median(np.abs(T.warp_depth(z)[m] - z_t[m]) / np.abs(z_t[m])) < 1e-3
 
@@ -459,3 +466,43 @@ def test_policy_mirror_of_a_symmetric_model_is_fliplr():
     assert v.mean() > 0.95 and np.array_equal(out["image"][v], np.fliplr(img)[v])
     Rn = out["transform"].apply_cuboids(np.eye(3)[None], np.array([[0.2, 0.1, 4.0]]), np.ones((1, 3)))[0]
     assert np.linalg.det(Rn[0]) == pytest.approx(1.0)
+
+
+def test_range_ratio_is_exact_on_a_fronto_parallel_plane():
+    """Closed form: on the plane z = c a ray d has range c / d_z, so r(d_near) z_near / z_exact = r(d_exact)."""
+    from camrot.geometry.models import RANGE_Z_MIN, range_ratio
+    rng = np.random.default_rng(7)
+    d = rng.normal(size=(2, 500, 3))
+    d[..., 2] = np.abs(d[..., 2]) + 0.3
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    d[..., 2] = np.maximum(d[..., 2], 1.01 * RANGE_Z_MIN)  # off the unit sphere: the identity needs no norm
+    near, exact = d
+    c = 4.0
+    assert np.allclose(c / near[:, 2] * range_ratio(near[:, 2], exact[:, 2]), c / exact[:, 2], rtol=1e-12)
+    # below the threshold (towards and beyond 90 deg) and NaN: sampled as is
+    z = np.array([RANGE_Z_MIN * 0.99, 0.0, -0.5, np.nan])
+    assert np.array_equal(range_ratio(z, np.full(4, 0.9)), np.ones(4))
+    assert np.array_equal(range_ratio(np.full(4, 0.9), z), np.ones(4))
+
+
+def test_range_beyond_80_deg_is_sampled_as_is(scene):
+    """A 190 deg fisheye turned by 40 deg: destination rays beyond 90 deg still get a range; source rays
+    beyond 80 deg are the nearest sample unchanged, the others the z-depth rule's value."""
+    wide = KannalaBrandt(np.array([[60.0, 0, 159.5], [0, 60.0, 119.5], [0, 0, 1]]), W, H, k1=0.02)
+    rays, ok = wide.grid_rays()
+    _, _, rng = render_rays(scene, rays, np.eye(3), ok)
+    T = model_rotation(wide, yaw=40, canvas="same")
+    d, _ = T.dst.grid_rays()
+    s_z = (d @ T.R)[..., 2]
+    out, raw = T.warp_range(rng), remap(rng, T.map, "nearest")
+    v = T.valid_mask()
+    far = v & (s_z < 0.15)
+    assert far.sum() > 100 and np.array_equal(out[far], raw[far])
+    behind_dst = v & (d[..., 2] < 0) & (s_z > 0.2) & (raw > 0)
+    assert behind_dst.sum() > 100 and (out[behind_dst] != raw[behind_dst]).mean() > 0.5
+    _, _, rng_t = _truth(scene, T)
+    m = _interior(T, rng_t) & behind_dst
+    wall = np.abs(((d * rng_t[..., None]) @ T.R)[..., 2] - 9.0) < 1e-3  # the scene's plane z = 9
+    assert (m & wall).sum() > 100  # the rule is exact on surfaces facing the source axis, here behind dst
+    assert np.median(np.abs(out - rng_t)[m & wall] / rng_t[m & wall]) < 1e-5
+    assert np.median(np.abs(out[m] - rng_t[m]) / rng_t[m]) < 2e-2  # elsewhere first order in the half pixel

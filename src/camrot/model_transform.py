@@ -25,7 +25,7 @@ from .geometry.camera import Camera, _as_matrix
 from .geometry.canvas import DEFAULT_MAX_CANVAS, _bound, centred_intrinsics, check_max_canvas
 from .geometry.cuboids import EDGES, clip_boxes, clip_segments_near, cuboid_corners
 from .geometry.dense import update_depth, update_disparity, update_normals, update_points
-from .geometry.models import CameraModel, Pinhole, as_model, largest_centred_rect, rotated_extent
+from .geometry.models import CameraModel, Pinhole, as_model, largest_centred_rect, range_ratio, rotated_extent
 from .geometry.mirrors import FREE_AXIS
 from .targets import register_target
 from .transform import CameraTransform, _padding, _points, _stack, rotation
@@ -213,17 +213,23 @@ class ModelTransform:
             return self._pinhole.warp_nocs(nocs, fill)
         return self._nearest("nocs", nocs, fill)
 
-    def _valued(self, name: str, a: np.ndarray, update: Any, fill: Any) -> np.ndarray:
-        a = self._check(name, a)
+    def _valued(self, name: str, a: np.ndarray, value: Any) -> np.ndarray:
+        """Nearest sample of a one-value-per-pixel map, then ``value(out)`` in place; integers rounded back."""
+        a = self._linear._single_channel(name, a)
         integer = np.issubdtype(a.dtype, np.integer)
         out = rmb.remap(a.astype(np.float32) if integer else a, self.map, "nearest", 0)  # a fresh array
         with np.errstate(divide="ignore", invalid="ignore"):
-            update(out, self.map.w.astype(out.dtype, copy=False), out=out)
-        out[self.map.w_invalid] = fill
+            value(out)
         if integer:
             info = np.iinfo(a.dtype)
             out = np.clip(np.rint(np.nan_to_num(out, nan=0.0)), info.min, info.max).astype(a.dtype)
         return out
+
+    def _by_w(self, update: Any, fill: Any) -> Any:
+        def value(out: np.ndarray) -> None:
+            update(out, self.map.w.astype(out.dtype, copy=False), out=out)
+            out[self.map.w_invalid] = fill
+        return value
 
     def warp_depth(self, depth: np.ndarray, fill: float = 0) -> np.ndarray:
         """z-depth (H, W): nearest sample, then ``z' = z / w`` with ``w = z_src / z_dst`` of the exact ray.
@@ -234,19 +240,48 @@ class ModelTransform:
         """
         if self._pinhole is not None:
             return self._pinhole.warp_depth(depth, fill)
-        return self._valued("depth", depth, update_depth, fill)
+        return self._valued("depth", depth, self._by_w(update_depth, fill))
 
     def warp_disparity(self, disparity: np.ndarray, fill: float = 0) -> np.ndarray:
         """Disparity / inverse z-depth (H, W): nearest, then ``d' = d w``."""
         if self._pinhole is not None:
             return self._pinhole.warp_disparity(disparity, fill)
-        return self._valued("disparity", disparity, update_disparity, fill)
+        return self._valued("disparity", disparity, self._by_w(update_disparity, fill))
+
+    @property
+    def range_factor(self) -> np.ndarray:
+        """(H', W') float32 factor taking each nearest-sampled range to the exact ray (1 where invalid).
+
+        :func:`~camrot.geometry.models.range_ratio` of the nearest source pixel's ray and the exact
+        source ray: range goes through the z-depth rule up to 80 deg from the source axis and is
+        sampled as is beyond (cached on the map).
+        """
+        rm = self.map
+        if rm.q is None:
+            d, _ = grid_rays(self.dst)
+            z_exact = d @ self.R[:, 2]  # (R^T d)_z
+            rays_src, _ = grid_rays(self.src)
+            idx = rm.nearest_index.astype(np.intp)
+            z_near = rays_src[np.clip(idx[..., 1], 0, None), np.clip(idx[..., 0], 0, None), 2]
+            q = np.where(rm.valid, range_ratio(z_near, z_exact), 1.0).astype(np.float32)
+            q.setflags(write=False)
+            rm.q = q
+        return rm.q
 
     def warp_range(self, rng: np.ndarray, fill: float = 0) -> np.ndarray:
-        """Range map (distance along the ray to the optical centre), nearest; unchanged by rotations and mirrors."""
+        """Range map (distance along the ray to the optical centre) (H, W): nearest, then :attr:`range_factor`.
+
+        Up to 80 deg from the source axis the value is the z-depth rule's, ``r' = z' / z_dst``
+        (:meth:`warp_depth` and this agree there); beyond, the range is sampled as is (rotations
+        leave it unchanged). 0 / NaN stay invalid; integer ranges are rounded back.
+        """
         if self._pinhole is not None:
             return self._pinhole.warp_range(rng, fill)
-        return self._nearest("range", rng, fill)
+
+        def value(out: np.ndarray) -> None:
+            out *= self.range_factor.astype(out.dtype, copy=False)
+            out[~self.map.valid] = fill
+        return self._valued("range", rng, value)
 
     def warp_normals(self, normals: np.ndarray, interpolation: rmb.Interpolation = "nearest") -> np.ndarray:
         """Camera-frame normals (H, W, 3): sample, then ``n' = R n`` re-normalised (zero stays zero)."""

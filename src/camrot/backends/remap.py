@@ -37,6 +37,7 @@ class RayMap:
         valid: (H', W') bool: ``valid`` and the nearest source pixel exists (conventions.md: the valid mask).
         map_x, map_y: (H', W') float32 maps for ``cv2.remap``; invalid pixels point outside the source.
         w: optional (H', W') float32 ``z_src / z_dst`` of each pixel's ray (NaN where undefined).
+        q: optional (H', W') float32 range factor of each pixel (1 where invalid; set by its user).
     """
 
     def __init__(self, src_xy: np.ndarray, valid: np.ndarray, src_size: tuple[int, int]) -> None:
@@ -49,6 +50,7 @@ class RayMap:
         self.map_x = np.where(inside, x, _OUTSIDE).astype(np.float32)
         self.map_y = np.where(inside, y, _OUTSIDE).astype(np.float32)
         self.w: np.ndarray | None = None  # optional per-pixel value-rule plane (set by the map's builder)
+        self.q: np.ndarray | None = None  # optional per-pixel range factor (set lazily by its user)
         for a in (self.valid, self.map_x, self.map_y):
             a.setflags(write=False)
 

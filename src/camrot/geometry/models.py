@@ -648,6 +648,31 @@ def rotated_extent(src: CameraModel, dst: CameraModel, R: np.ndarray, step: int 
     return p
 
 
+#: Smallest z component (cosine of the angle from +z) of a source ray whose range is carried through its
+#: z-depth (:func:`range_ratio`); beyond it (80 deg and up, past 90 deg in a fisheye) range is sampled as is.
+RANGE_Z_MIN = math.cos(math.radians(80.0))
+
+
+def range_ratio(z_near: np.ndarray, z_exact: np.ndarray, z_min: float = RANGE_Z_MIN) -> np.ndarray:
+    """Factor (...) taking a range sampled at the nearest source pixel to the exact source ray.
+
+    ``z_near``, ``z_exact``: z components of the unit rays of the nearest source pixel and of the
+    destination pixel's exact ray, both in the source frame. Range is carried through z-depth
+    (``z = r z_near``, warped as z-depth, back to range with the destination ray's z), which
+    collapses to ``r' = r z_near / z_exact``: the z-depth rule's value (``r' = z' / z_dst``,
+    exact on surfaces facing the source's optical axis), and defined beyond 90 deg in the
+    destination. Where either z is below ``z_min`` the factor is 1 (the range sampled as is,
+    which rotations leave unchanged): towards 90 deg the z ratio's error grows as
+    ``tan(theta)`` times the half-pixel angle, and it has no meaning at or beyond 90 deg.
+    NaN inputs give 1.
+    """
+    zn = np.asarray(z_near, np.float64)
+    ze = np.asarray(z_exact, np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ok = (zn >= z_min) & (ze >= z_min)
+        return np.where(ok, zn / np.where(ok, ze, 1.0), 1.0)
+
+
 def largest_centred_rect(valid: np.ndarray, cx: float, cy: float) -> tuple[float, float]:
     """Half sizes (a, b) of the largest-area rectangle centred at (cx, cy) with no invalid pixel centre strictly inside.
 

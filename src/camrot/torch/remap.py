@@ -52,6 +52,7 @@ class BatchedModelTransform:
         w = torch.from_numpy(np.stack([m.w for m in maps])).to(self.device)[:, None]
         self._w_ok = torch.isfinite(w)
         self._w = torch.where(self._w_ok, w, torch.ones_like(w))
+        self._q: torch.Tensor | None = None  # range factors, built on first use
 
     def __len__(self) -> int:
         return len(self.transforms)
@@ -88,9 +89,14 @@ class BatchedModelTransform:
         return self._out(self._sampler.nearest(x, fill), sq)
 
     def warp_range(self, rng: torch.Tensor, fill: float = 0) -> torch.Tensor:
-        """Range maps (distance along the ray), nearest; unchanged by rotations."""
+        """Range maps (distance along the ray), nearest, then each transform's
+        :attr:`~camrot.model_transform.ModelTransform.range_factor` (the core's rule)."""
         x, sq = self._in("range", rng)
-        return self._out(self._sampler.nearest(x, fill), sq)
+        if self._q is None:
+            self._q = torch.from_numpy(np.stack([T.range_factor for T in self.transforms])).to(self.device)[:, None]
+        out = self._sampler.nearest(x, fill)
+        return self._out(out * self._q.to(out.dtype) if out.is_floating_point() else
+                         torch.round(out * self._q).to(out.dtype), sq)
 
     def _valued(self, name: str, v: torch.Tensor, update: Any, fill: float) -> torch.Tensor:
         x, sq = self._in(name, v)
