@@ -20,10 +20,9 @@ from typing import Any, Sequence
 import cv2
 import numpy as np
 
+from .backends.opencv import interpolation_flag
 from .geometry.camera import Camera
 from .geometry.homography import apply_homography
-
-_INTERP = {"nearest": cv2.INTER_NEAREST, "bilinear": cv2.INTER_LINEAR, "bicubic": cv2.INTER_CUBIC}
 
 
 def rot2d_matrix(angle: float, width: int, height: int, center: Sequence[float] | None = None) -> np.ndarray:
@@ -37,12 +36,11 @@ def rot2d_matrix(angle: float, width: int, height: int, center: Sequence[float] 
 def rotate2d(img: np.ndarray, angle: float, interpolation: str = "bilinear", fill: Any = 0,
              center: Sequence[float] | None = None) -> np.ndarray:
     """Rotate an image (or depth map, with ``interpolation="nearest"``) in-plane, same size, values unchanged."""
-    if interpolation not in _INTERP:
-        raise ValueError(f"interpolation must be one of {sorted(_INTERP)}, got {interpolation!r}")
+    flag = interpolation_flag(interpolation)
     H, W = img.shape[:2]
     M = rot2d_matrix(angle, W, H, center)[:2]
     fv = fill if np.isscalar(fill) else tuple(fill)
-    return cv2.warpAffine(img, M, (W, H), flags=_INTERP[interpolation], borderMode=cv2.BORDER_CONSTANT,
+    return cv2.warpAffine(img, M, (W, H), flags=flag, borderMode=cv2.BORDER_CONSTANT,
                           borderValue=fv)
 
 
@@ -55,7 +53,8 @@ def rot2d_vs_roll(cam: Camera, angle: float, step: int = 8) -> dict[str, float]:
     from .transform import rotation
 
     T = rotation(cam, roll=-float(angle), canvas="same")
-    u, v = np.meshgrid(np.arange(0, cam.width, step, dtype=np.float64), np.arange(0, cam.height, step, dtype=np.float64))
+    u, v = np.meshgrid(np.arange(0, cam.width, step, dtype=np.float64),
+                       np.arange(0, cam.height, step, dtype=np.float64))
     uv = np.stack([u.ravel(), v.ravel()], 1)
     a, _ = apply_homography(rot2d_matrix(angle, cam.width, cam.height), uv)
     b, _ = apply_homography(T.H, uv)

@@ -16,15 +16,20 @@ from ..geometry.dense import plane_parts, w_map
 from ..geometry.homography import apply_homography, may_fall_behind, w_plane
 from ..geometry.sampling import Interpolation, check_interpolation, inside_canvas
 
-__all__ = ["Interpolation", "behind_mask", "clear_outside", "edge_band", "footprint_mask", "transform_points",
-           "update_by_w", "warp"]
+__all__ = ["Interpolation", "behind_mask", "clear_outside", "edge_band", "footprint_mask", "interpolation_flag",
+           "transform_points", "update_by_w", "warp"]
 
 _FLAGS = {"nearest": cv2.INTER_NEAREST, "bilinear": cv2.INTER_LINEAR, "bicubic": cv2.INTER_CUBIC}
 _CV_DTYPES = (np.uint8, np.uint16, np.int16, np.float32, np.float64)
 
 
-def _flag(interpolation: str) -> int:
+def interpolation_flag(interpolation: str) -> int:
+    """The cv2 ``INTER_*`` flag of an interpolation name (checked by
+    :func:`~camrot.geometry.sampling.check_interpolation`)."""
     return _FLAGS[check_interpolation(interpolation)]
+
+
+_flag = interpolation_flag
 
 
 def transform_points(x: np.ndarray, M: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
