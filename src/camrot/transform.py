@@ -77,6 +77,10 @@ def _stack(name: str, X: Any, shape: tuple[int, ...]) -> np.ndarray:
     return a
 
 
+# public names of the input checks, for the other transforms (camera models: camrot.model_transform)
+check_points, check_stack, check_padding = _points, _stack, _padding
+
+
 class CameraTransform:
     """A camera rotation / mirror / linear map about the optical centre.
 
@@ -212,6 +216,8 @@ class CameraTransform:
             raise TypeError(f"{name} must be a numeric (integer or float) map, got {a.dtype}")
         return a
 
+    check_dense, check_single_channel = _check_dense, _single_channel  # public names (camera models use them)
+
     def _valued(self, name: str, a: np.ndarray, update: Any, fill: Any) -> np.ndarray:
         a = self._single_channel(name, a)
         if self._flip is not None and not self._flip:
@@ -312,8 +318,10 @@ class CameraTransform:
         return linear_parts(self.A)
 
     def _similarity(self) -> tuple[float, np.ndarray]:
-        s, Q = cuboid_similarity(self.A)
-        return float(s), Q
+        s, Q = self._linear_parts  # cached; the same similarity_parts test as cuboid_similarity
+        if s is None:
+            cuboid_similarity(self.A)  # raises the refusal
+        return s, Q
 
     def apply_cuboids(self, R_obj: Any, center: Any, size: Any, free_axis: int = FREE_AXIS,
                       chirality: Chirality = "safe", mask: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
