@@ -506,3 +506,45 @@ def test_range_beyond_80_deg_is_sampled_as_is(scene):
     assert (m & wall).sum() > 100  # the rule is exact on surfaces facing the source axis, here behind dst
     assert np.median(np.abs(out - rng_t)[m & wall] / rng_t[m & wall]) < 1e-5
     assert np.median(np.abs(out[m] - rng_t[m]) / rng_t[m]) < 2e-2  # elsewhere first order in the half pixel
+
+
+@pytest.mark.parametrize("axis", ["horizontal", "vertical"])
+@pytest.mark.parametrize("name", list(MODELS))
+def test_mirrored_model_sees_the_flipped_render(scene, sources, name, axis):
+    """Oracle: the scene ray-cast by the mirrored model through the mirror's point transform is the flipped
+    render of the original, pixel for pixel; and project(M X) is the flipped pixel of project(X)."""
+    from camrot.geometry.mirrors import mirror_matrix
+    m, M = MODELS[name], mirror_matrix(axis)
+    mm = m.mirrored(axis)
+    flip = np.fliplr if axis == "horizontal" else np.flipud
+    rays, ok = mm.grid_rays()
+    img_m, _, rng_m = render_rays(scene, rays, M, ok)
+    img, _, rng = sources[name]
+    assert np.array_equal(ok, flip(m.grid_rays()[1]))
+    assert np.abs(img_m - flip(img)).max() < 1e-5 and np.abs(rng_m - flip(rng)).max() < 1e-4
+    X = np.random.default_rng(8).normal(size=(200, 3)) + [0, 0, 3.0]
+    uv, v = m.project(X)
+    uvm, vm = mm.project(X @ M.T)
+    ref = np.c_[W - 1 - uv[:, 0], uv[:, 1]] if axis == "horizontal" else np.c_[uv[:, 0], H - 1 - uv[:, 1]]
+    assert v.mean() > 0.5 and np.array_equal(v, vm) and np.abs(uvm[v] - ref[v]).max() < 1e-9
+    odd = set(type(m).mirror_signs.get(axis, ()))
+    assert {k for k in m.params if mm.params[k] != m.params[k]} == {k for k in odd if m.params[k] != 0}
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_policy_mirror_is_fliplr_for_every_model(sources, name):
+    from camrot.model_policy import RandomModelRotation
+    m = MODELS[name]
+    img = np.round(sources[name][0] * 255).astype(np.uint8)
+    out = RandomModelRotation(p=0.0, mirror=1.0, seed=1)({"image": img, "camera_model": m})
+    T = out["transform"]
+    assert T.is_mirror and out["camera_model"] == m.mirrored()
+    v = out["valid_mask"]
+    assert np.array_equal(v, np.fliplr(m.grid_rays()[1])) and v.mean() > 0.5
+    assert np.array_equal(out["image"][v], np.fliplr(img)[v])
+    u = np.arange(T.dst.width, dtype=np.float32)
+    assert np.abs(T.map.map_x - (W - 1 - u))[v].max() < 1e-3
+    if type(m).mirror_signs:  # the old rule (same coefficients, only cx mirrored) is no pixel flip
+        keep = m.with_camera(T.dst.K, W, H)
+        off = ModelTransform(T.R, m, keep).map
+        assert np.abs(off.map_x - (W - 1 - u))[off.valid & v].max() > 0.05

@@ -19,14 +19,12 @@ from .targets import apply
 
 
 def mirrored_model(model: CameraModel) -> CameraModel:
-    """The camera after ``np.fliplr``'s point transform diag(-1, 1, 1): cx' = W-1-cx, skew' = -skew, same coefficients.
+    """The camera after ``np.fliplr``'s point transform diag(-1, 1, 1): :meth:`CameraModel.mirrored`.
 
-    The mirror is then an exact ray map (not a pixel flip when the distortion is asymmetric, e.g. p2 != 0).
+    cx' = W-1-cx, skew' = -skew and the odd coefficients flipped (RadTan's p2, s1, s2, Unified's p2),
+    so the mirror of an unrotated sample is exactly ``np.fliplr``.
     """
-    K = model.K.copy()
-    K[0, 2] = model.width - 1 - K[0, 2]
-    K[0, 1] = -K[0, 1]
-    return model.with_camera(K, model.width, model.height)
+    return model.mirrored("horizontal")
 
 
 class RandomModelRotation:

@@ -21,14 +21,14 @@ from typing import Any, Literal
 import numpy as np
 
 from .backends import remap as rmb
-from .geometry.camera import Camera, _as_matrix
-from .geometry.canvas import DEFAULT_MAX_CANVAS, _bound, centred_intrinsics, check_max_canvas
+from .geometry.camera import Camera, as_matrix
+from .geometry.canvas import DEFAULT_MAX_CANVAS, bound_size, centred_intrinsics, check_max_canvas
 from .geometry.cuboids import EDGES, clip_boxes, clip_segments_near, cuboid_corners
 from .geometry.dense import update_depth, update_disparity, update_normals, update_points
 from .geometry.models import CameraModel, Pinhole, as_model, largest_centred_rect, range_ratio, rotated_extent
 from .geometry.mirrors import FREE_AXIS
 from .targets import register_target
-from .transform import CameraTransform, _padding, _points, _stack, rotation
+from .transform import CameraTransform, check_padding, check_points, check_stack, rotation
 
 ModelCanvas = Literal["expand", "same", "valid"]
 Output = Literal["same", "pinhole"]
@@ -127,7 +127,7 @@ class ModelTransform:
     """
 
     def __init__(self, R: Any, src: CameraModel | Camera, dst: CameraModel | Camera) -> None:
-        A = _as_matrix("R", R, (3, 3))
+        A = as_matrix("R", R, (3, 3))
         if np.abs(A @ A.T - np.eye(3)).max() > 1e-9:
             raise ValueError("a camera-model transform takes a rotation or mirror (orthogonal R); general linear "
                              "maps exist for pinhole cameras only (camrot.linear)")
@@ -173,7 +173,7 @@ class ModelTransform:
 
     # -- dense targets ----------------------------------------------------------
     def _check(self, name: str, a: Any, channels: int | None = None) -> np.ndarray:
-        return self._linear._check_dense(name, a, channels)
+        return self._linear.check_dense(name, a, channels)
 
     def valid_mask(self) -> np.ndarray:
         """Bool (H', W'): the destination ray is inside both fields of view and its nearest source pixel exists."""
@@ -215,7 +215,7 @@ class ModelTransform:
 
     def _valued(self, name: str, a: np.ndarray, value: Any) -> np.ndarray:
         """Nearest sample of a one-value-per-pixel map, then ``value(out)`` in place; integers rounded back."""
-        a = self._linear._single_channel(name, a)
+        a = self._linear.check_single_channel(name, a)
         integer = np.issubdtype(a.dtype, np.integer)
         out = rmb.remap(a.astype(np.float32) if integer else a, self.map, "nearest", 0)  # a fresh array
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -343,10 +343,10 @@ class ModelTransform:
         """
         if self._pinhole is not None:
             return self._pinhole.apply_pixels(uv, mask)
-        p = _points("uv", uv, 2)
+        p = check_points("uv", uv, 2)
         out, ok = self._map_pixels(p)
         vis = ok & self._inside(out)
-        m = _padding(mask, len(p))
+        m = check_padding(mask, len(p))
         return out, vis if m is None else vis & m
 
     def apply_boxes2d(self, boxes: Any, clip: bool = True, samples: int = 32) -> tuple[np.ndarray, np.ndarray]:
@@ -357,7 +357,7 @@ class ModelTransform:
         """
         if self._pinhole is not None:
             return self._pinhole.apply_boxes2d(boxes, clip)
-        b = _points("boxes", boxes, 4)
+        b = check_points("boxes", boxes, 4)
         t = np.linspace(0.0, 1.0, samples)
         u0, v0, u1, v1 = (b[:, i:i + 1] for i in range(4))
         us = np.concatenate([u0 + (u1 - u0) * t, np.broadcast_to(u1, (len(b), samples)),
@@ -396,8 +396,8 @@ class ModelTransform:
             return self._pinhole.boxes2d_from_cuboids(R_obj, center, size, near, clip)
         if not (isinstance(samples, int) and samples >= 2):
             raise ValueError(f"samples must be an int >= 2, got {samples!r}")
-        corners = cuboid_corners(_stack("R_obj", R_obj, (3, 3)), _stack("center", center, (3,)),
-                                 _stack("size", size, (3,)))
+        corners = cuboid_corners(check_stack("R_obj", R_obj, (3, 3)), check_stack("center", center, (3,)),
+                                 check_stack("size", size, (3,)))
         n = len(corners)
         a = corners[:, EDGES[:, 0]].reshape(-1, 3)
         b = corners[:, EDGES[:, 1]].reshape(-1, 3)
@@ -456,7 +456,7 @@ def expand_model_canvas(src: CameraModel, out: CameraModel, R: np.ndarray, max_c
     xmax, ymax = np.abs(p).max(0)
     w = max(1, int(math.ceil(2 * xmax - 1e-6)))
     h = max(1, int(math.ceil(2 * ymax - 1e-6)))
-    w, h = _bound(src.camera, w, h, max_canvas, on_overflow)  # type: ignore[arg-type]
+    w, h = bound_size(src.camera, w, h, max_canvas, on_overflow)  # type: ignore[arg-type]
     return _centred(out, w, h)
 
 

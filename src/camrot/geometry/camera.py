@@ -26,6 +26,9 @@ def _as_matrix(name: str, a: Any, shape: tuple[int, ...]) -> np.ndarray:
     return m
 
 
+as_matrix = _as_matrix  # public name: a checked real finite float64 array of one shape
+
+
 def fliplr_matrix(width: int) -> np.ndarray:
     """(3, 3) pixel map of ``np.fliplr`` on an image ``width`` pixels wide: u' = W-1-u."""
     return np.array([[-1.0, 0.0, width - 1.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])

@@ -112,6 +112,9 @@ def _bound(cam: Camera, w: int, h: int, max_canvas: float, on_overflow: Overflow
         "or use a smaller rotation")
 
 
+bound_size = _bound  # public name: (w, h) bounded by max_canvas x the longer side (camera models use it)
+
+
 def expand_canvas(cam: Camera, A: np.ndarray, max_canvas: float = DEFAULT_MAX_CANVAS,
                   on_overflow: Overflow = "error") -> Camera:
     """Smallest canvas centred on the principal point containing the warped source footprint.

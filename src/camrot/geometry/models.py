@@ -32,7 +32,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .camera import Camera, _as_matrix, _check_size
+from .camera import Camera
+from .mirrors import MirrorAxis, mirrored_intrinsics
 
 _NEWTON_TOL = 1e-13
 _NEWTON_ITERS = 60
@@ -152,6 +153,8 @@ class CameraModel:
 
     kind: ClassVar[str] = "model"
     param_names: ClassVar[tuple[str, ...]] = ()
+    #: Coefficients that change sign when the image is mirrored, per mirror axis (:meth:`mirrored`).
+    mirror_signs: ClassVar[dict[str, tuple[str, ...]]] = {}
 
     def _init_affine(self, K: Any, width: Any, height: Any) -> None:
         cam = Camera(K, width, height)  # validates K and the size
@@ -195,6 +198,21 @@ class CameraModel:
         new.__dict__.update(self.__dict__)
         new._init_affine(K, width, height)
         return new
+
+    def mirrored(self, axis: MirrorAxis = "horizontal") -> "CameraModel":
+        """The camera that sees the mirrored image (``np.fliplr`` for 'horizontal', ``np.flipud`` for 'vertical').
+
+        Its point transform is ``geometry.mirrors.mirror_matrix(axis)`` (x -> -x or y -> -y): the
+        affine part is mirrored as a pinhole's (cx' = W-1-cx or cy' = H-1-cy, skew' = -skew) and the
+        coefficients odd in that coordinate change sign (:attr:`mirror_signs`: RadTan's p2, s1, s2
+        horizontally and p1, s3, s4 vertically; Unified's p2 or p1; the radially symmetric models
+        keep theirs). So ``project`` of the mirrored point is the flipped pixel, and a mirror
+        :class:`~camrot.model_transform.ModelTransform` into this model is a pure pixel flip.
+        """
+        K = mirrored_intrinsics(self.K, self.width, self.height, axis)
+        params = {n: (-v if n in self.mirror_signs.get(axis, ()) else v) for n, v in self.params.items()}
+        extra = {"check_image": self._check} if hasattr(self, "_check") else {}
+        return type(self)(K, self.width, self.height, **params, **extra)
 
     def project(self, X: Any) -> tuple[np.ndarray, np.ndarray]:
         """Camera-frame points or rays (..., 3) -> (uv (..., 2), valid (...)); NaN where not valid."""
@@ -302,6 +320,7 @@ class RadTan(CameraModel):
 
     kind = "radtan"
     param_names = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6", "s1", "s2", "s3", "s4")
+    mirror_signs = {"horizontal": ("p2", "s1", "s2"), "vertical": ("p1", "s3", "s4")}
 
     def __init__(self, K: Any, width: int, height: int, k1: float = 0.0, k2: float = 0.0, p1: float = 0.0,
                  p2: float = 0.0, k3: float = 0.0, k4: float = 0.0, k5: float = 0.0, k6: float = 0.0,
@@ -497,6 +516,7 @@ class Unified(CameraModel):
 
     kind = "unified"
     param_names = ("xi", "k1", "k2", "p1", "p2")
+    mirror_signs = {"horizontal": ("p2",), "vertical": ("p1",)}
 
     def __init__(self, K: Any, width: int, height: int, xi: float = 1.0, k1: float = 0.0, k2: float = 0.0,
                  p1: float = 0.0, p2: float = 0.0, *, check_image: bool = True) -> None:
