@@ -26,8 +26,13 @@ PKL = next(DATA.glob("*.pkl"))
 CLASSES = ["car", "truck", "trailer", "bus", "construction_vehicle", "bicycle", "motorcycle", "pedestrian",
            "traffic_cone", "barrier"]
 ROT = dict(type="MultiViewCameraRotation3D", yaw=6, pitch=4, roll=5, prob=1.0, seed=0)
-AUG3D = [dict(type="GlobalRotScaleTrans", rot_range=[-0.3925, 0.3925], scale_ratio_range=[0.95, 1.05]),
-         dict(type="RandomFlip3D", sync_2d=False, flip_ratio_bev_horizontal=1.0)]
+RANGE = [-51.2, -51.2, -5.0, 51.2, 51.2, 3.0]
+# mmdet3d 1.4's RandomFlip3D flips an image *list* as one array (Pack3DDetInputs then fails, with or
+# without camrot), so multi-view configs flip the BEV with their own transforms; the usual core ones:
+AUG_LIDAR = [dict(type="GlobalRotScaleTrans", rot_range=[-0.3925, 0.3925], scale_ratio_range=[0.95, 1.05],
+                  translation_std=[0.5, 0.5, 0.2]),
+             dict(type="PointsRangeFilter", point_cloud_range=RANGE), dict(type="PointShuffle")]
+FILTERS = [dict(type="ObjectRangeFilter", point_cloud_range=RANGE), dict(type="ObjectNameFilter", classes=CLASSES)]
 
 
 def _dataset(pipeline, lidar: bool):
@@ -146,27 +151,41 @@ def test_camera_labels(raw):
 @pytest.mark.parametrize("lidar", [False, True], ids=["camera-only", "lidar+camera"])
 def test_full_pipeline_packs_and_records(raw, lidar):
     info, X = raw
-    pipeline = _load(lidar) + [ROT] + (AUG3D if lidar else AUG3D[1:]) + [
-        dict(type="ObjectRangeFilter", point_cloud_range=[-51.2, -51.2, -5.0, 51.2, 51.2, 3.0]),
-        dict(type="ObjectNameFilter", classes=CLASSES), _pack(lidar)]
+    pipeline = _load(lidar) + [ROT] + (AUG_LIDAR if lidar else []) + FILTERS + [_pack(lidar)]
     out = _dataset(pipeline, lidar)[0]
     meta = out["data_samples"].metainfo
     assert out["inputs"]["img"].shape == (6, 3, 900, 1600)
     rec = meta["camrot"][-1]
     assert rec["transform"] == "MultiViewCameraRotation3D" and all(c["applied"] for c in rec["cameras"].values())
     assert len(meta["lidar2img"]) == 6 and len(meta["cam2img"]) == 6 and len(meta["lidar2cam"]) == 6
+    # the packed calibrations are the turned ones: K'4 @ lidar2cam' per camera, lidar2cam' = R4 lidar2cam
+    for i, n in enumerate(info["images"]):
+        R4 = rotation4(rec["cameras"][n]["R"])
+        np.testing.assert_allclose(np64(meta["lidar2cam"][i]), R4 @ np.asarray(info["images"][n]["lidar2cam"]),
+                                   atol=1e-12)
+        np.testing.assert_allclose(np64(meta["lidar2img"][i]), _K4(meta["cam2img"][i]) @ np64(meta["lidar2cam"][i]),
+                                   atol=1e-9)
     if lidar:
-        # the packed (3D-augmented) points, taken back by the recorded flow, project like the raw points
+        # the packed (3D-augmented, shuffled, range-filtered) points, taken back by the recorded flow,
+        # land where H moves their raw projections (float32 points: 1e-2 px)
         G = flow_matrix(meta)
-        pts = np64(out["inputs"]["points"][:, :3])
-        back = transform_points(np.linalg.inv(G), pts)
-        n = min(len(back), len(X))
-        i = 0
-        P = np64(meta["lidar2img"][i])
-        p_back, p_raw = transform_points(P, back[:n]), transform_points(P, X[:n])
-        ok = (p_raw[:, 2] > 1) & (p_back[:, 2] > 1)
-        d = np.abs(p_back[ok, :2] / p_back[ok, 2:] - p_raw[ok, :2] / p_raw[ok, 2:])
-        assert ok.sum() > 300 and np.median(d) < 1e-2   # float32 points through GlobalRotScaleTrans
+        back = transform_points(np.linalg.inv(G), np64(out["inputs"]["points"][:, :3]))
+        n = "CAM_FRONT"
+        i = list(info["images"]).index(n)
+        old = info["images"][n]
+        p0 = transform_points(_K4(old["cam2img"]) @ np.asarray(old["lidar2cam"]), back)
+        p1 = transform_points(np64(meta["lidar2img"][i]), back)
+        ok = (p0[:, 2] > 1) & (p1[:, 2] > 1)
+        uv0, uv1 = p0[ok, :2] / p0[ok, 2:], p1[ok, :2] / p1[ok, 2:]
+        inside = ((uv0 > 0) & (uv0 < [1599, 899])).all(1) & ((uv1 > 0) & (uv1 < [1599, 899])).all(1)
+        d = np.abs(apply_homography(rec["cameras"][n]["H"], uv0[inside])[0] - uv1[inside])
+        assert inside.sum() > 300 and d.max() < 1e-6
+        # and they are the raw points (the recorded flow undone), to float32 rounding
+        from scipy.spatial import cKDTree
+
+        assert not np.allclose(G, np.eye(4))
+        dist, _ = cKDTree(X).query(back)
+        assert np.quantile(dist, 0.999) < 1e-3, np.quantile(dist, 0.999)
 
 
 def test_bad_input_names_camera_and_key():
