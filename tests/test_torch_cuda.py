@@ -35,6 +35,7 @@ def nyu(camrot_data):
 def test_gpu_code_paths_agree_on_cpu(nyu):
     """Off the CPU the grid is batched, always masked for w <= 0, and no sample is copied exactly: same results."""
     T = _transform(nyu, (500, 700), "cpu")
+    T.sampling = "grid_sample"  # the CPU grid path (sampling='auto' samples CPU maps with OpenCV)
     grid, w, valid = ct.homography_grid(T.H_inv, T.src_size, T.dst_size, torch.float32, behind=True, batched=True)
     assert valid is None
     G = ct.GridSampler(grid, T.src_size)

@@ -50,7 +50,7 @@ def expand_size(K: Any, A: Any, src_size: tuple[int, int], max_canvas: float = D
 def rotation(K: torch.Tensor, image_size: Sequence[int], yaw: Any = 0.0, pitch: Any = 0.0, roll: Any = 0.0,
              mirror: Any = False, canvas: Canvas = "same", R: torch.Tensor | None = None, degrees: bool = True,
              max_canvas: float = DEFAULT_MAX_CANVAS, on_overflow: Overflow = "error",
-             validate: bool = True) -> BatchedCameraTransform:
+             validate: bool = True, sampling: str | None = None) -> BatchedCameraTransform:
     """Batched camera rotations (conventions.md: camera motion signs), each optionally followed by a horizontal mirror.
 
     Args:
@@ -66,6 +66,8 @@ def rotation(K: torch.Tensor, image_size: Sequence[int], yaw: Any = 0.0, pitch: 
             expand / valid canvases), or ``'expand'``: the smallest common canvas holding every
             sample's core ``expand`` canvas (reads the batch on the host: one device sync).
         validate: check K (:func:`camrot.geometry.camera.check_intrinsics`; one host sync off the CPU).
+        sampling: how dense maps are sampled (:attr:`BatchedCameraTransform.sampling`: ``'auto'``,
+            ``'grid_sample'`` or ``'opencv'``; None: the default, ``'auto'``).
     """
     if not isinstance(K, torch.Tensor) or K.ndim != 3 or K.shape[1:] != (3, 3):
         raise ValueError(f"K must be a (B, 3, 3) tensor, got "
@@ -102,7 +104,7 @@ def rotation(K: torch.Tensor, image_size: Sequence[int], yaw: Any = 0.0, pitch: 
     K_dst = xp.where(m[:, None, None], mirrored_intrinsics(K_rot, dst[0], dst[1], "horizontal"), K_rot)
     if host:
         A, K, K_dst = (torch.from_numpy(np.ascontiguousarray(a, dtype=_NP[dt])) for a in (A, K, K_dst))
-    return BatchedCameraTransform(A, K, K_dst, src, dst)
+    return BatchedCameraTransform(A, K, K_dst, src, dst, sampling)
 
 
 def identity(K: torch.Tensor, image_size: Sequence[int]) -> BatchedCameraTransform:

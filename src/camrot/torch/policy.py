@@ -14,6 +14,7 @@ from ..policy import AngleRange
 from ..policy import RandomCameraRotation as _CorePolicy
 from ..targets import apply
 from .factories import Canvas, rotation
+from .sampling import check_sampler
 from .transform import BatchedCameraTransform, Interpolation, size_wh
 
 
@@ -37,6 +38,9 @@ class RandomCameraRotation(nn.Module):
         free_axis, chirality: cuboid mirror convention (Omni3D: free_axis=2).
         seed: an int makes the module's own generator reproducible (per device); None uses
             torch's global RNG (reproducible under ``torch.manual_seed``).
+        sampling: how dense maps are sampled (:attr:`BatchedCameraTransform.sampling`): ``'auto'``
+            (default: the core's OpenCV warps for CPU maps without autograd, else grid_sample),
+            ``'grid_sample'`` or ``'opencv'``.
 
     ``forward(batch, generator=None)`` takes a dict with ``image`` (B, C, H, W) and ``K`` (B, 3, 3)
     and any of the keys of :data:`camrot.torch.TARGETS`, and returns ``(out, T)``: the updated dict
@@ -52,7 +56,8 @@ class RandomCameraRotation(nn.Module):
     def __init__(self, yaw: AngleRange = 0.0, pitch: AngleRange = 0.0, roll: AngleRange = 0.0, p: float = 1.0,
                  mirror: float = 0.0, canvas: Canvas = "expand", interpolation: Interpolation = "bilinear",
                  fill: float = 0.0, max_canvas: float = DEFAULT_MAX_CANVAS, on_overflow: Overflow = "error",
-                 free_axis: int = FREE_AXIS, chirality: str = "safe", seed: int | None = None) -> None:
+                 free_axis: int = FREE_AXIS, chirality: str = "safe", seed: int | None = None,
+                 sampling: str | None = None) -> None:
         super().__init__()
         # every shared parameter is checked by the core policy and read from its public attributes
         core = _CorePolicy(yaw, pitch, roll, p, mirror, max_canvas=max_canvas, on_overflow=on_overflow,
@@ -64,6 +69,7 @@ class RandomCameraRotation(nn.Module):
             raise ValueError(f"canvas must be 'same', 'expand' or a (width, height) size, got {canvas!r}")
         self.canvas = canvas if isinstance(canvas, str) else size_wh("canvas", canvas)
         self.interpolation, self.fill = check_interpolation(interpolation), float(fill)
+        self.sampling = check_sampler(sampling)
         self._generators: dict[torch.device, torch.Generator] = {}
         self.last_transform: BatchedCameraTransform | None = None
 
@@ -103,7 +109,7 @@ class RandomCameraRotation(nn.Module):
             canvas = "same"
         return rotation(K, image_size, params["yaw"], params["pitch"], params["roll"], mirror=params["mirrored"],
                         canvas=canvas, max_canvas=self.max_canvas, on_overflow=self.on_overflow,
-                        validate=K.device.type == "cpu")
+                        validate=K.device.type == "cpu", sampling=self.sampling)
 
     def sample_transform(self, K: torch.Tensor, image_size: tuple[int, int],
                          generator: torch.Generator | None = None) -> BatchedCameraTransform:

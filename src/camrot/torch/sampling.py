@@ -254,3 +254,140 @@ class GridSampler:
             info = torch.iinfo(x.dtype)
             out = out.round().clamp(info.min, info.max)
         return out.to(x.dtype)
+
+
+SAMPLERS = ("auto", "grid_sample", "opencv")
+DEFAULT_SAMPLING = "auto"  # what BatchedCameraTransform(sampling=None) uses
+_CV_NUMERIC = (torch.uint8, torch.uint16, torch.float32, torch.float64)  # cv2 samples these as they are
+_CV_VIA_FLOAT32 = (torch.float16, torch.bfloat16)  # sampled in float32 and cast back, as on the grid path
+
+
+def check_sampler(sampling: Any) -> str:
+    """One of :data:`SAMPLERS` (``'auto'``: OpenCV on the CPU without autograd, else grid_sample);
+    None: :data:`DEFAULT_SAMPLING`."""
+    sampling = DEFAULT_SAMPLING if sampling is None else sampling
+    if not isinstance(sampling, str) or sampling not in SAMPLERS:
+        raise ValueError(f"sampling must be one of {SAMPLERS}, got {sampling!r}")
+    return sampling
+
+
+def opencv_supports(x: torch.Tensor, interpolation: str) -> bool:
+    """Whether :class:`OpenCVSampler` samples ``x`` with ``interpolation`` (nearest: any dtype;
+    bilinear / bicubic: uint8, uint16, float16, bfloat16, float32, float64)."""
+    return interpolation == "nearest" or x.dtype in _CV_NUMERIC or x.dtype in _CV_VIA_FLOAT32
+
+
+class OpenCVSampler:
+    """Warps CPU (B, C, H, W) maps per sample and channel with the core's OpenCV backend
+    (:mod:`camrot.backends.opencv`: ``cv2.warpPerspective`` of the homography ``H``, rays behind
+    the source camera blanked, :func:`~camrot.backends.opencv.update_by_w` for value updates,
+    :func:`~camrot.backends.opencv.footprint_mask` as the valid mask), so each sample is bit for
+    bit the core :class:`camrot.CameraTransform`'s warp. No autograd: the inputs are read as
+    numpy views. Same methods as :class:`GridSampler` (``image``, ``nearest``, ``valued``,
+    ``sample``, ``valid``).
+
+    Args:
+        H, H_inv: (B, 3, 3) float64 numpy src -> dst homographies and their inverses.
+        src_size, dst_size: (W, H) of the sources and of the canvas.
+        exact: as :class:`GridSampler`'s (copied, not resampled).
+    """
+
+    def __init__(self, H: np.ndarray, H_inv: np.ndarray, src_size: Sequence[int], dst_size: Sequence[int],
+                 exact: Sequence[tuple[int, tuple[int, ...]]] = ()) -> None:
+        from ..backends import opencv as cvb  # noqa: F401  (imported here: cv2 is needed only on this path)
+        self.H, self.H_inv = H, H_inv
+        self.src_size = (int(src_size[0]), int(src_size[1]))
+        self.dst_size = (int(dst_size[0]), int(dst_size[1]))
+        self.exact = dict(exact)
+        self._behind: list | None = None
+        self._valid: torch.Tensor | None = None
+
+    def _behind_masks(self) -> list:
+        """Per sample the bool (H', W') mask of rays behind the source camera, or None."""
+        if self._behind is None:
+            from ..backends.opencv import behind_mask
+            self._behind = [None if b in self.exact else behind_mask(Hi, *self.dst_size)
+                            for b, Hi in enumerate(self.H_inv)]
+        return self._behind
+
+    @property
+    def valid(self) -> torch.Tensor:
+        """(B, H', W') bool: the core's valid mask of every sample (exact copies: all True)."""
+        if self._valid is None:
+            from ..backends.opencv import footprint_mask
+            wd, hd = self.dst_size
+            v = np.ones((len(self.H), hd, wd), bool)
+            for b in range(len(self.H)):
+                if b not in self.exact:
+                    v[b] = footprint_mask(self.H[b], self.H_inv[b], self.src_size, self.dst_size)
+            self._valid = torch.from_numpy(v)
+        return self._valid
+
+    def _warp(self, x: torch.Tensor, interpolation: str, fill: Any) -> torch.Tensor:
+        """(B, C, H, W) -> (B, C, H', W') of x's dtype: the core's ``warp`` of every channel."""
+        import cv2
+
+        from ..backends.opencv import interpolation_flag, warp
+        x = x.detach()
+        B, C = x.shape[:2]
+        wd, hd = self.dst_size
+        out = torch.empty((B, C, hd, wd), dtype=x.dtype)
+        xn, on = x.contiguous().numpy(), out.numpy()
+        flag, direct = interpolation_flag(interpolation), x.dtype in _CV_NUMERIC
+        border = (float(fill),) * 4
+        for b, behind in enumerate(self._behind_masks()):
+            if b in self.exact:
+                dims = self.exact[b]
+                out[b] = x[b].flip(dims) if dims else x[b]
+                continue
+            for c in range(C):
+                if direct:  # cv2 writes into the output's channel plane (no copy)
+                    cv2.warpPerspective(xn[b, c], self.H[b], self.dst_size, dst=on[b, c], flags=flag,
+                                        borderMode=cv2.BORDER_CONSTANT, borderValue=border)
+                else:  # other dtypes (nearest): the core's index warp
+                    on[b, c] = warp(xn[b, c], self.H[b], self.H_inv[b], self.dst_size, interpolation, fill)
+            if behind is not None and direct:
+                on[b][:, behind] = fill
+        return out
+
+    def sample(self, x: torch.Tensor, mode: str) -> torch.Tensor:
+        """Sample of a numeric map in float32 (float64 stays float64), fill 0."""
+        return self._warp(x if x.dtype in (torch.float32, torch.float64) else x.float(), mode, 0)
+
+    def nearest(self, x: torch.Tensor, fill: Any = 0) -> torch.Tensor:
+        """Nearest warp of any dtype; same dtype out, ``fill`` outside the footprint."""
+        if x.dtype in _CV_VIA_FLOAT32:
+            return self._warp(x.float(), "nearest", fill).to(x.dtype)
+        return self._warp(x, "nearest", fill)
+
+    def image(self, x: torch.Tensor, interpolation: str = "bilinear", fill: float = 0) -> torch.Tensor:
+        """Images (B, C, H, W) as :meth:`GridSampler.image` (OpenCV rounds and saturates integers itself)."""
+        if check_interpolation(interpolation) == "nearest":
+            return self.nearest(x, fill)
+        if not opencv_supports(x, interpolation):
+            raise TypeError(f"the OpenCV sampler's {interpolation} interpolation needs uint8, uint16 or float "
+                            f"images, got {x.dtype} (use sampling='grid_sample')")
+        if x.dtype in _CV_VIA_FLOAT32:
+            return self._warp(x.float(), interpolation, fill).to(x.dtype)
+        return self._warp(x, interpolation, fill)
+
+    def valued(self, x: torch.Tensor, update: Callable, fill: float = 0) -> torch.Tensor:
+        """A (B, 1, H, W) value map as the core's ``_valued``: nearest (integers in float32), then
+        ``update(values, w, out=values)`` with the w plane of ``H_inv`` (:func:`~camrot.backends.opencv.update_by_w`);
+        ``fill`` outside the footprint. Integer maps are rounded back."""
+        from ..backends.opencv import update_by_w
+        integer = not x.is_floating_point()
+        plain_fill = fill == 0 or fill != fill  # 0 and NaN survive the value update unchanged
+        xs = x if x.dtype in (torch.float32, torch.float64) else x.float()
+        out = self._warp(xs, "nearest", fill if plain_fill else 0)
+        on = out.numpy()
+        for b in range(len(self.H)):
+            if self.exact.get(b, None) != ():  # an exact identity keeps its values
+                for c in range(on.shape[1]):
+                    update_by_w(on[b, c], self.H_inv[b], update)
+        if not plain_fill:
+            out.masked_fill_(~self.valid[:, None], float(fill))
+        if integer:
+            info = torch.iinfo(x.dtype)
+            out = out.round_().clamp_(info.min, info.max)
+        return out.to(x.dtype)

@@ -30,7 +30,7 @@ from ..geometry.homography import apply_homography, exact_flip, homography, may_
 from ..geometry.mirrors import FREE_AXIS, check_chirality, check_free_axis, chirality_fix, corner_permutation
 from ..geometry.sampling import Interpolation, check_interpolation, inside_canvas
 from ._workspace import scratch
-from .sampling import GridSampler, dense_input, homography_grid
+from .sampling import GridSampler, OpenCVSampler, check_sampler, dense_input, homography_grid, opencv_supports
 
 Chirality = Literal["safe", "naive"]
 
@@ -73,10 +73,17 @@ class BatchedCameraTransform:
     Attributes ``H`` (B, 3, 3) src -> dst pixel homography ``K_dst R K_src^-1`` and ``H_inv``
     (dst -> src) as in :class:`camrot.CameraTransform`; ``is_mirror`` (B,) bool (det R < 0).
     Geometry runs in the dtype of ``R`` (use float64 for label accuracy to 1e-9).
+
+    ``sampling`` (settable attribute): ``'auto'`` (default) samples CPU maps that need no gradient
+    with the core's OpenCV warps (:class:`~camrot.torch.sampling.OpenCVSampler`: per sample the
+    core's output, and faster than grid_sample on the CPU) and everything else (autograd, other
+    devices, dtypes OpenCV cannot interpolate) with grid_sample; ``'grid_sample'`` always uses
+    grid_sample; ``'opencv'`` always OpenCV (CPU, no autograd; refused otherwise); None:
+    :data:`camrot.torch.sampling.DEFAULT_SAMPLING` (``'auto'``).
     """
 
     def __init__(self, R: torch.Tensor, K_src: torch.Tensor, K_dst: torch.Tensor,
-                 src_size: Sequence[int], dst_size: Sequence[int]) -> None:
+                 src_size: Sequence[int], dst_size: Sequence[int], sampling: str | None = None) -> None:
         for name, m in (("R", R), ("K_src", K_src), ("K_dst", K_dst)):
             if not isinstance(m, torch.Tensor) or m.ndim != 3 or m.shape[1:] != (3, 3):
                 raise ValueError(f"{name} must be a (B, 3, 3) tensor, got "
@@ -104,6 +111,16 @@ class BatchedCameraTransform:
             self.is_mirror = torch.linalg.det(self.R) < 0
         self._cache: dict[Any, Any] = {}
         self._workspace = False
+        self.sampling = sampling
+
+    @property
+    def sampling(self) -> str:
+        """``'auto'``, ``'grid_sample'`` or ``'opencv'``: how dense maps are sampled (see the class)."""
+        return self._sampling
+
+    @sampling.setter
+    def sampling(self, value: str | None) -> None:
+        self._sampling = check_sampler(value)
 
     # -- basics -------------------------------------------------------------
     @property
@@ -139,14 +156,14 @@ class BatchedCameraTransform:
         """The transforms that map the destination cameras back to the sources (point transform R^-1)."""
         R_inv = (torch.from_numpy(np.linalg.inv(self.R.detach().numpy())) if on_host(self.R)
                  else torch.linalg.inv(self.R))
-        return BatchedCameraTransform(R_inv, self.K_dst, self.K_src, self.dst_size, self.src_size)
+        return BatchedCameraTransform(R_inv, self.K_dst, self.K_src, self.dst_size, self.src_size, self.sampling)
 
     def then(self, other: "BatchedCameraTransform") -> "BatchedCameraTransform":
         """``self`` followed by ``other`` (whose sources are ``self``'s destinations): R = other.R @ self.R."""
         if other.src_size != self.dst_size or other.batch_size != self.batch_size:
             raise ValueError(f"cannot compose: {other} does not start where {self} ends")
         return BatchedCameraTransform(other.R.to(self.dtype) @ self.R, self.K_src, other.K_dst.to(self.dtype),
-                                      self.src_size, other.dst_size)
+                                      self.src_size, other.dst_size, self.sampling)
 
     def __getitem__(self, b: int) -> Any:
         """Sample ``b`` as a core :class:`camrot.CameraTransform` (numpy, float64)."""
@@ -202,6 +219,30 @@ class BatchedCameraTransform:
                                                  self.src_size, self._cache.get("valid"), exact)
         return self._cache["sampler"]
 
+    def _opencv(self, x: torch.Tensor | None = None, interpolation: str = "nearest") -> bool:
+        """Whether ``x`` (None: the valid mask) is sampled by the OpenCV sampler (see :attr:`sampling`)."""
+        if self._sampling == "grid_sample":
+            return False
+        grad = x is not None and x.requires_grad and torch.is_grad_enabled()
+        able = self._host is not None and not grad and (x is None or opencv_supports(x, interpolation))
+        if self._sampling == "opencv" and not able:
+            raise ValueError("sampling='opencv' needs CPU tensors without autograd and a dtype OpenCV can "
+                             f"interpolate ({interpolation}, {None if x is None else x.dtype}); use 'auto'")
+        return able
+
+    def _sampler_for(self, x: torch.Tensor, interpolation: str = "nearest") -> GridSampler | OpenCVSampler:
+        """The sampler of a dense map ``x``: :meth:`opencv_sampler` or :meth:`sampler` (:attr:`sampling`)."""
+        return self.opencv_sampler() if self._opencv(x, interpolation) else self.sampler()
+
+    def opencv_sampler(self) -> OpenCVSampler:
+        """The :class:`~camrot.torch.sampling.OpenCVSampler` of this transform (CPU only, cached)."""
+        if self._host is None:
+            raise ValueError("the OpenCV sampler needs CPU tensors without autograd")
+        if "opencv" not in self._cache:
+            exact = _exact_flips(self._host[0], *self.src_size) if self.dst_size == self.src_size else []
+            self._cache["opencv"] = OpenCVSampler(*self._host, self.src_size, self.dst_size, exact)
+        return self._cache["opencv"]
+
     def grid(self, dtype: torch.dtype = torch.float32) -> torch.Tensor:
         """(B, H', W', 2) sampling grid for ``grid_sample(..., align_corners=False)``."""
         return self._grids(dtype)[0]
@@ -228,7 +269,7 @@ class BatchedCameraTransform:
         ``|grid| < 1`` on both axes (the source location lies in (-0.5, W-0.5) x (-0.5, H-0.5),
         so its nearest pixel exists; exact ties on the outer edge count as outside), False where w <= 0.
         """
-        return self.sampler().valid
+        return (self.opencv_sampler() if self._opencv() else self.sampler()).valid
 
     # -- dense targets ------------------------------------------------------
     def _dense(self, name: str, x: Any, channels: int | None = None) -> tuple[torch.Tensor, bool]:
@@ -244,12 +285,13 @@ class BatchedCameraTransform:
         the grid for bilinear / bicubic).
         """
         x, squeeze = self._dense("image", img)
-        out = self.sampler().image(x, check_interpolation(interpolation), fill)
+        interpolation = check_interpolation(interpolation)
+        out = self._sampler_for(x, interpolation).image(x, interpolation, fill)
         return out[:, 0] if squeeze else out
 
     def _nearest(self, name: str, x: Any, fill: Any, channels: int | None = None) -> torch.Tensor:
         x4, squeeze = self._dense(name, x, channels)
-        out = self.sampler().nearest(x4, fill)
+        out = self._sampler_for(x4).nearest(x4, fill)
         return out[:, 0] if squeeze else out
 
     def warp_mask(self, mask: torch.Tensor, fill: Any = 0) -> torch.Tensor:
@@ -270,6 +312,9 @@ class BatchedCameraTransform:
 
     def _valued(self, name: str, z: torch.Tensor, update: Callable, fill: float) -> torch.Tensor:
         x, squeeze = self._dense(name, z)
+        if self._opencv(x):
+            out = self.opencv_sampler().valued(x, update, fill)
+            return out[:, 0] if squeeze else out
         s = self.sampler()
         w = self.w(torch.float64 if x.dtype == torch.float64 else torch.float32)[:, None]
         out = s.valued(x, w, update, fill, mask=bool(self._cache.get("behind", True)))
@@ -297,15 +342,15 @@ class BatchedCameraTransform:
         """Camera-frame normals (B, 3, H, W): sample, then ``n' = R^-T n`` re-normalised (zero stays zero)."""
         x, _ = self._dense("normals", normals, 3)
         if check_interpolation(interpolation) == "nearest":
-            s = self.sampler().nearest(x)
+            s = self._sampler_for(x).nearest(x)
         else:
-            s = self.sampler().sample(x, interpolation)
+            s = self._sampler_for(x, interpolation).sample(x, interpolation)
         return self._per_pixel(s.to(torch.promote_types(x.dtype, torch.float32)), update_normals).to(x.dtype)
 
     def warp_pointmap(self, points: torch.Tensor, fill: float = 0) -> torch.Tensor:
         """Camera-frame XYZ maps (B, 3, H, W): nearest, then ``X' = R X``; pixels outside the footprint get ``fill``."""
         x, _ = self._dense("pointmap", points, 3)
-        s = self.sampler().nearest(x).to(torch.promote_types(x.dtype, torch.float32))
+        s = self._sampler_for(x).nearest(x).to(torch.promote_types(x.dtype, torch.float32))
         out = self._per_pixel(s, update_points)
         return torch.where(self.valid_mask()[:, None], out, float(fill)).to(x.dtype)
 
