@@ -7,7 +7,10 @@ Workload: RGB float32 images + float32 z-depth, per-sample K, the Omni3D preset 
 roll 5, mirror 0.5, p=1 so every sample rotates), canvas 'same'.
 
 - camrot: the full policy ``RandomCameraRotation.forward`` (angle sampling, transform build,
-  sampling grid, bilinear image, nearest depth with the z' = z / w update, valid mask).
+  bilinear image, nearest depth with the z' = z / w update, valid mask) with its default
+  ``sampling='auto'`` (on the CPU: the core's OpenCV warps per sample; on a GPU: grid_sample).
+- camrot_grid: the same policy with ``sampling='grid_sample'`` (sampling grid + grid_sample: the
+  path of autograd and GPUs); on the CPU its ratio is printed too.
   All candidates cycle through the same 4 drawn transforms (the policy is re-seeded per call),
   since grid_sample's speed depends on the warp (mirrors read rows backwards).
 - grid_sample: a bare ``F.grid_sample`` of the image (bilinear) and of the depth (nearest) with a
@@ -30,6 +33,7 @@ import sys
 import time
 from typing import Callable
 
+import cv2
 import torch
 import torch.nn.functional as F
 
@@ -89,6 +93,8 @@ def bench(B: int, device: torch.device, reps: int, compile_: bool = False,
     w, h = size
     batch = make_batch(B, device, h, w, image_dtype=image_dtype)
     aug = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, p=1.0, mirror=0.5, canvas="same", seed=0)
+    aug_grid = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, p=1.0, mirror=0.5, canvas="same", seed=0,
+                                       sampling="grid_sample")
     img, depth = batch["image"], batch["depth"]
     # every candidate cycles through the same N_DRAWS transforms (grid_sample's speed depends on the warp):
     # call k of the policy draws with generator seed k % N_DRAWS, the baselines use that draw's grid / H
@@ -98,7 +104,7 @@ def bench(B: int, device: torch.device, reps: int, compile_: bool = False,
     grids32 = [T.grid().clone() for T in Ts]
     grids = [g.to(img.dtype) for g in grids32]  # a half image batch gets a half grid (grid_sample needs one dtype)
     Hs = [T.H.to(torch.float32).clone() for T in Ts]
-    step = {"camrot": 0, "grid_sample": 0, "kornia": 0}
+    step = {"camrot": 0, "camrot_grid": 0, "grid_sample": 0, "kornia": 0}
 
     def nxt(name: str) -> int:
         k = step[name] % N_DRAWS
@@ -112,6 +118,11 @@ def bench(B: int, device: torch.device, reps: int, compile_: bool = False,
         out, _ = aug(batch, generator=gen)
         return out["image"], out["depth"], out["valid_mask"]
 
+    def camrot_grid():
+        gen.set_state(gens[nxt("camrot_grid")])
+        out, _ = aug_grid(batch, generator=gen)
+        return out["image"], out["depth"], out["valid_mask"]
+
     def bare():
         k = nxt("grid_sample")
         return (F.grid_sample(img, grids[k], mode="bilinear", padding_mode="zeros", align_corners=False),
@@ -123,6 +134,8 @@ def bench(B: int, device: torch.device, reps: int, compile_: bool = False,
                 warp_perspective(depth, Hs[k], (h, w), mode="nearest", align_corners=False))
 
     fns = {"camrot": camrot_full, "grid_sample": bare}
+    if device.type == "cpu":  # on other devices 'auto' is grid_sample already
+        fns["camrot_grid"] = camrot_grid
     note = None if warp_perspective is not None else "kornia not installed (pip install 'camrot[bench]')"
     if warp_perspective is not None:
         try:
@@ -136,6 +149,9 @@ def bench(B: int, device: torch.device, reps: int, compile_: bool = False,
     res = {"B": B, "size": [w, h], "device": str(device), "ms": ms, "cpu_ms": cpu_ms,
            "camrot_vs_grid_sample": ms["camrot"] / ms["grid_sample"], "images_per_s": B / ms["camrot"] * 1e3,
            "cpu_camrot_vs_grid_sample": cpu_ms["camrot"] / cpu_ms["grid_sample"], "kornia_note": note}
+    if "camrot_grid" in ms:
+        res["camrot_grid_vs_grid_sample"] = ms["camrot_grid"] / ms["grid_sample"]
+        res["cpu_camrot_grid_vs_grid_sample"] = cpu_ms["camrot_grid"] / cpu_ms["grid_sample"]
     if "kornia" in ms:
         res["kornia_vs_camrot_speedup"] = ms["kornia"] / ms["camrot"]
         res["cpu_kornia_vs_camrot_speedup"] = cpu_ms["kornia"] / cpu_ms["camrot"]
@@ -162,8 +178,9 @@ def row(r: dict, device: torch.device, clock: str = "wall") -> str:
         goal2 = f">= {g[1]:.0f}x {'ok' if k >= g[1] else 'MISSED'}" if g else "-"
     else:
         kornia_ms, kcol, goal2 = f"{'n/a':>9s}", f"{'n/a':>7s}", r["kornia_note"] or "-"
+    grid = f"{r[pre + 'camrot_grid_vs_grid_sample']:5.2f}" if "camrot_grid_vs_grid_sample" in r else f"{'-':>5s}"
     return (f"{clock:5s}{r['B']:4d} {r['size'][0]:5d}x{r['size'][1]:<5d}{ms['camrot']:9.2f} {ms['grid_sample']:9.2f} "
-            f"{kornia_ms}   {ratio:5.2f}  {goal1:14s} {kcol}  {goal2:14s} {B_per_s(r, ms):8.0f}")
+            f"{kornia_ms}   {ratio:5.2f}  {goal1:14s} {kcol}  {goal2:14s} {B_per_s(r, ms):8.0f}   {grid}")
 
 
 def B_per_s(r: dict, ms: dict) -> float:
@@ -171,7 +188,7 @@ def B_per_s(r: dict, ms: dict) -> float:
 
 
 HEADER = (f"{'clock':5s}{'B':>4s} {'size':11s}{'camrot':>9s} {'grid_smp':>9s} {'kornia':>9s}   "
-          f"{'camrot/grid_sample':<21s}{'kornia/camrot':<23s}{'img/s':>8s}\n" + "-" * 105)
+          f"{'camrot/grid_sample':<21s}{'kornia/camrot':<23s}{'img/s':>8s}   {'camrot_grid/grid_sample'}\n" + "-" * 130)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -188,8 +205,10 @@ def main(argv: list[str] | None = None) -> int:
     device = torch.device(a.device)
     if device.type == "cpu":
         torch.set_num_threads(a.threads)
+        cv2.setNumThreads(a.threads)  # the OpenCV sampler's warps get the same thread count
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"torch {torch.__version__}, device {device}, threads {torch.get_num_threads()}, "
+    print(f"torch {torch.__version__}, device {device}, threads {torch.get_num_threads()} "
+          f"(cv2 {cv2.__version__}: {cv2.getNumThreads()}), "
           f"kornia {kornia.__version__ if kornia is not None else 'not installed'}, load average {load:.1f} "
           f"on {os.cpu_count()} CPUs; ms per batch, medians of {a.reps} interleaved runs (fewer for B >= 32); clock 'cpu': this process's CPU time")
     print(HEADER)
