@@ -12,7 +12,8 @@ import torch
 
 from .._xp import like
 from ..geometry.camera import Camera, check_intrinsics
-from ..geometry.canvas import DEFAULT_MAX_CANVAS, Overflow, centred_intrinsics, expand_canvas
+from ..geometry import canvas as _canvas
+from ..geometry.canvas import DEFAULT_MAX_CANVAS, Overflow, centred_intrinsics
 from ..geometry.mirrors import mirror_matrix, mirrored_intrinsics
 from ..geometry.rotations import camera_rotation
 from .transform import BatchedCameraTransform, geometry_dtype, on_host, size_wh
@@ -39,12 +40,19 @@ def _per_sample(name: str, x: Any, B: int, dtype: torch.dtype, device: torch.dev
 
 def expand_size(K: Any, A: Any, src_size: tuple[int, int], max_canvas: float = DEFAULT_MAX_CANVAS,
                 on_overflow: Overflow = "error") -> tuple[int, int]:
-    """Common canvas (W', H'): the core's ``expand`` canvas of every sample, the largest of each side (host sync)."""
+    """Common canvas (W', H'): the core's ``expand`` canvas of every sample, the largest of each side (host sync).
+
+    Per sample the size of :func:`camrot.geometry.canvas.expand_canvas` (its two steps, without the
+    centred camera it would build and this discards).
+    """
     w, h = src_size
     f = lambda a: a.detach().double().cpu().numpy() if isinstance(a, torch.Tensor) else np.asarray(a, np.float64)  # noqa: E731
     Ks, As = f(K), f(A)
-    cams = [expand_canvas(Camera(Ks[b], w, h), As[b], max_canvas, on_overflow) for b in range(len(Ks))]
-    return max(c.width for c in cams), max(c.height for c in cams)
+    sizes = []
+    for b in range(len(Ks)):
+        cam = Camera(Ks[b], w, h)
+        sizes.append(_canvas.bound_size(cam, *_canvas.expand_size(cam, As[b]), max_canvas, on_overflow))
+    return max(s[0] for s in sizes), max(s[1] for s in sizes)
 
 
 def rotation(K: torch.Tensor, image_size: Sequence[int], yaw: Any = 0.0, pitch: Any = 0.0, roll: Any = 0.0,
