@@ -38,7 +38,7 @@ def test_mvxnet_config_paper_setting(kitti_root, kitti_pkl):
     ds = DATASETS.build(cfg.train_dataloader.dataset)
     out = ds[0]
     meta = out["data_samples"].metainfo
-    assert meta["camrot"]["applied"] and "lidar2img" in meta
+    assert meta["camrot"][0]["applied"] and "lidar2img" in meta
     assert out["inputs"]["points"].shape[1] == 4 and out["inputs"]["img"].ndim == 3
 
 
@@ -69,7 +69,9 @@ def test_smoke_config(kitti_root, kitti_pkl):
     for i in range(len(ds)):
         out = ds[i]
         s = out["data_samples"]
-        assert s.metainfo["camrot"]["applied"]
+        recs = s.metainfo["camrot"]                     # one record per 3DRot transform of the recipe
+        assert [r["transform"] for r in recs] == ["CameraRotation3D", "CameraMirror3D"]
+        assert all(r["applied"] for r in recs) and recs[1]["mirrored"]
         assert out["inputs"]["img"].shape[1:] == (384, 1280)
         assert np.isfinite(np.asarray(s.gt_instances_3d.depths)).all()
 

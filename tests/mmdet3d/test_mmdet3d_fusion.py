@@ -41,7 +41,7 @@ def _pf_pixels(out) -> tuple[np.ndarray, np.ndarray, dict]:
 
 def _check_alignment(ref, out, report, name, tol=1e-3):
     meta = out['data_samples'].metainfo
-    rec = meta['camrot']
+    rec = meta['camrot'][-1]
     assert rec['applied']
     X_orig = np64(ref['points'].tensor[:, :3])
     uv0, z0 = project(ref['lidar2img'], X_orig)
@@ -104,7 +104,7 @@ def test_rig_moves_boxes_with_points(kitti_root, kitti_pkl):
     P2, P2n = np64(ref['cam2img'])[:3], np64(meta['cam2img'])[:3]
     t = np.linalg.solve(P2[:, :3], P2[:, 3])
     np.testing.assert_allclose(np.linalg.solve(P2n[:, :3], P2n[:, 3]), t, atol=1e-9)
-    np.testing.assert_allclose(P2n[:, :3], meta['camrot']['K_dst'], atol=1e-4)  # (calib rotations are float32)
+    np.testing.assert_allclose(P2n[:, :3], meta['camrot'][-1]['K_dst'], atol=1e-4)  # (calib rotations are float32)
 
 
 def test_camera_only(kitti_root, kitti_pkl, consistency_report):
@@ -117,39 +117,48 @@ def test_camera_only(kitti_root, kitti_pkl, consistency_report):
     X0 = apply_3d_transformation(out['inputs']['points'][:, :3], 'LIDAR', meta, reverse=True)
     np.testing.assert_allclose(np64(X0), np64(ref['points'].tensor[:, :3]), atol=2e-4)
     assert not np.allclose(meta['lidar2cam'], ref['lidar2cam'])
-    assert meta['camrot']['max_corner_error'] == 0.0
+    assert meta['camrot'][-1]['max_corner_error'] == 0.0
 
 
-@pytest.mark.parametrize("before", ["grst_flip", "resize"])
+@pytest.mark.parametrize("before", ["grst_flip", "resize", "flip", "resize_flip"])
 def test_augmentations_before_the_rotation(kitti_root, kitti_pkl, before, consistency_report):
-    """GlobalRotScaleTrans / RandomFlip3D / RandomResize may also run *before* CameraRotation3D."""
-    pre = ([GRST, flip(1.0)] if before == "grst_flip"
-           else [dict(type='RandomResize', scale=[(640, 192), (2560, 768)], keep_ratio=True)])
+    """GlobalRotScaleTrans / RandomFlip3D / RandomResize may also run *before* CameraRotation3D.
+
+    The 2D ops that ran before are absorbed into lidar2img with their exact pixel maps (cv2's resize
+    about pixel centres, (u + 0.5) s - 0.5, and np.fliplr, W-1-u), so the oracle is the image itself:
+    the exact maps of the ops, then H, and the colour found there in the final image.
+    """
+    resize = dict(type='RandomResize', scale=[(640, 192), (2560, 768)], keep_ratio=True)
+    pre = {"grst_flip": [GRST, flip(1.0)], "resize": [resize], "flip": [flip(1.0)],
+           "resize_flip": [resize, flip(1.0)]}[before]
     pipe = list(LOAD_FUSION) + pre + [ROT, PACK_FUSION]
     out = fusion_dataset(kitti_root, kitti_pkl, pipe)[0]
     ref = _reference(kitti_root, kitti_pkl, 0)
     meta = out['data_samples'].metainfo
-    rec = meta['camrot']
+    rec = meta['camrot'][-1]
     assert 'absorbed_2d' in rec
-    # where H moves the original projection, after the 2D ops that ran before (absorbed into lidar2img)
-    A = np.eye(3)
-    ab = rec['absorbed_2d']
-    if ab.get('scale_factor') is not None:
-        A = np.diag([*np.ravel(ab['scale_factor'])[:2], 1.0])
-    if ab.get('flip'):
-        A = np.array([[-1.0, 0, ref['img'].shape[1]], [0, 1, 0], [0, 0, 1]]) @ A  # PointFusion's W - u
+    H0, W0 = ref['img'].shape[:2]
+    h1, w1 = rec['src_shape']                            # the image the rotation got
     X_orig = np64(ref['points'].tensor[:, :3])
     uv0, z0 = project(ref['lidar2img'], X_orig)
-    expected = apply_h(rec['H'] @ A, uv0)
+    uv = np.stack([(uv0[:, 0] + 0.5) * w1 / W0 - 0.5, (uv0[:, 1] + 0.5) * h1 / H0 - 0.5], 1)  # cv2 resize
+    if "flip" in before:
+        uv[:, 0] = w1 - 1 - uv[:, 0]                                                         # np.fliplr
+    expected = apply_h(rec['H'], uv)
     uv_pf, _, _ = _pf_pixels(out)
     Hn, Wn = rec['dst_shape']
-    sel = (z0 > 1.0) & (expected[:, 0] > 0) & (expected[:, 0] < Wn - 1) & (expected[:, 1] > 0) & (
-        expected[:, 1] < Hn - 1)
+    sel = (z0 > 1.0) & (uv0[:, 0] > 2) & (uv0[:, 0] < W0 - 3) & (uv0[:, 1] > 2) & (uv0[:, 1] < H0 - 3)
+    sel &= (expected[:, 0] > 2) & (expected[:, 0] < Wn - 3) & (expected[:, 1] > 2) & (expected[:, 1] < Hn - 3)
     assert sel.sum() > 50
     err = np.linalg.norm(uv_pf[sel] - expected[sel], axis=1)
-    consistency_report[f"{before} before rotation"] = dict(points=int(sel.sum()), max_px=float(err.max()))
-    assert err.max() <= 1e-3
-    assert meta.get('flip', False) is False and tuple(meta['scale_factor']) == (1.0, 1.0)
+    img = chw_to_hwc(out['inputs']['img'])
+    c_orig = bilinear(ref['img'], uv0[sel])
+    e = float(np.abs(bilinear(img, uv_pf[sel]) - c_orig).mean())
+    consistency_report[f"{before} before rotation (vs the image)"] = dict(points=int(sel.sum()),
+                                                                         max_px=float(err.max()), colour=e)
+    assert err.max() <= 1e-3, err.max()
+    assert e < 8.0, e
+    assert meta.get('flip', False) is False and tuple(np.ravel(meta.get('scale_factor', (1.0, 1.0)))[:2]) == (1.0, 1.0)
 
 
 def test_mmdet3d_fixture_frame(mmdet3d_fixture_root, consistency_report):
@@ -169,7 +178,7 @@ def test_lidar_boxes_keep_yaw_error_is_reported(kitti_root, kitti_pkl, angles, c
     pipe = list(LOAD_FUSION) + [dict(ROT, yaw=(yaw, yaw), pitch=(pitch, pitch)), PACK_FUSION]
     out = fusion_dataset(kitti_root, kitti_pkl, pipe)[1]
     ref = _reference(kitti_root, kitti_pkl, 1)
-    rec = out['data_samples'].metainfo['camrot']
+    rec = out['data_samples'].metainfo['camrot'][-1]
     L = np64(ref['lidar2cam'])
     P2 = np64(ref['cam2img'])[:3]
     t = np.linalg.solve(P2[:, :3], P2[:, 3])                      # rect -> camera 2 is X + t
@@ -227,7 +236,7 @@ def test_pointfusion_point_sample_sees_the_right_colours(kitti_root, kitti_pkl, 
 
     uv0, z0 = project(ref['lidar2img'], np64(ref['points'].tensor[:, :3]))
     H0, W0 = ref['img'].shape[:2]
-    rec = meta['camrot']
+    rec = meta['camrot'][-1]
     exp = apply_h(rec['H'], uv0)
     Hn, Wn = rec['dst_shape']
     sel = (z0 > 1) & (uv0[:, 0] > 2) & (uv0[:, 0] < W0 - 3) & (uv0[:, 1] > 2) & (uv0[:, 1] < H0 - 3)

@@ -32,7 +32,7 @@ def rot(**kw):
 def test_pure_yaw_is_exact(kitti_root, kitti_pkl, frame, consistency_report):
     ref, out = _run(kitti_root, kitti_pkl, frame, rot(yaw=(2.5, 2.5), pitch=0))
     s = out['data_samples']
-    rec = s.metainfo['camrot']
+    rec = s.metainfo['camrot'][-1]
     b0, b1 = ref['gt_bboxes_3d'], s.gt_instances_3d.bboxes_3d
     uv0, z0 = _corners_px(b0, ref['cam2img'])
     uv1, z1 = _corners_px(b1, s.metainfo['cam2img'])
@@ -47,7 +47,7 @@ def test_pure_yaw_is_exact(kitti_root, kitti_pkl, frame, consistency_report):
 def test_keep_yaw_error_is_what_is_reported(kitti_root, kitti_pkl, pitch, consistency_report):
     ref, out = _run(kitti_root, kitti_pkl, 1, rot(yaw=(3, 3), pitch=(pitch, pitch)))
     s = out['data_samples']
-    rec = s.metainfo['camrot']
+    rec = s.metainfo['camrot'][-1]
     b0, b1 = ref['gt_bboxes_3d'], s.gt_instances_3d.bboxes_3d
     uv0, _ = _corners_px(b0, ref['cam2img'])
     uv1, z1 = _corners_px(b1, s.metainfo['cam2img'])
@@ -84,14 +84,14 @@ def test_centers_depths_boxes2d_follow(kitti_root, kitti_pkl):
     bb = np64(s.gt_instances.bboxes)
     h, w = s.metainfo['img_shape']
     assert bb.shape == (len(b1), 4) and np.all(bb[:, 2] > bb[:, 0]) and np.all(bb[:, 3] > bb[:, 1])
-    assert np.all(bb[:, [0, 2]] >= -0.5) and np.all(bb[:, [0, 2]] <= w - 0.5)
+    assert np.all(bb[:, [0, 2]] >= 0) and np.all(bb[:, [0, 2]] <= w)
     assert out['inputs']['img'].shape[1:] == (h, w)
 
 
 def test_refit_contains_corners(kitti_root, kitti_pkl, consistency_report):
     ref, out = _run(kitti_root, kitti_pkl, 1, rot(yaw=(3, 3), pitch=(3, 3), box_mode='refit'))
     s = out['data_samples']
-    rec = s.metainfo['camrot']
+    rec = s.metainfo['camrot'][-1]
     b0, b1 = ref['gt_bboxes_3d'], s.gt_instances_3d.bboxes_3d
     P2 = np64(ref['cam2img'])[:3]
     t = np.linalg.solve(P2[:, :3], P2[:, 3])
@@ -150,8 +150,8 @@ def test_bad_input_is_a_clear_error(kitti_root, kitti_pkl):
     r.pop('cam2img')
     with pytest.raises(ValueError, match="needs results\\['cam2img'\\]"):
         t(r)
-    r = dict(ref, cam2img=np64(ref['cam2img'])[:3, :3])
-    with pytest.raises(ValueError, match="is 3x3"):
+    r = dict(ref, cam2img=np64(ref['cam2img'])[:2])
+    with pytest.raises(ValueError, match="cam2img.*must be a 4x4 or 3x4 projection"):
         t(r)
     r = dict(ref)
     r.pop('img')
@@ -164,7 +164,7 @@ def test_bad_input_is_a_clear_error(kitti_root, kitti_pkl):
 def test_rotation_composed_with_mirror(kitti_root, kitti_pkl):
     ref, out = _run(kitti_root, kitti_pkl, 1, rot(yaw=(2, 2), pitch=0, mirror=1.0))
     s = out['data_samples']
-    rec = s.metainfo['camrot']
+    rec = s.metainfo['camrot'][-1]
     assert rec['mirrored'] and np.linalg.det(rec['R']) < 0
     uv0, _ = _corners_px(ref['gt_bboxes_3d'], ref['cam2img'])
     uv1, _ = _corners_px(s.gt_instances_3d.bboxes_3d, s.metainfo['cam2img'])
@@ -186,3 +186,64 @@ def test_fusion_input_without_lidar2cam(kitti_root, kitti_pkl):
 def test_camera_only_is_refused_for_mono(kitti_root, kitti_pkl):
     with pytest.raises(ValueError, match="camera-only"):
         _run(kitti_root, kitti_pkl, 0, rot(mode='camera-only'))
+
+
+def test_boxes2d_clipped_to_mmdet3d_image_convention(kitti_root, kitti_pkl):
+    """gt_bboxes follow mmdet3d's converter: the projected box clipped to [0, W] x [0, H] (not [-0.5, W-0.5])."""
+    ref, out = _run(kitti_root, kitti_pkl, 0, rot(yaw=(-30, -30), pitch=0, canvas='same'))
+    s = out['data_samples']
+    h, w = s.metainfo['img_shape']
+    uv, z = _corners_px(s.gt_instances_3d.bboxes_3d, s.metainfo['cam2img'])   # pure yaw: the boxes are exact
+    assert (z > 0.05).all()
+    exp = np.concatenate([uv.min(1), uv.max(1)], 1)
+    exp[:, 0::2] = np.clip(exp[:, 0::2], 0, w)
+    exp[:, 1::2] = np.clip(exp[:, 1::2], 0, h)
+    bb = np64(s.gt_instances.bboxes)
+    np.testing.assert_allclose(bb, exp, atol=1e-3)
+    assert (bb[:, 2] == w).any() or (bb[:, 0] == 0).any()     # some box is clipped at the image edge
+
+
+def test_nuscenes_mono3d_3x3_cam2img(camrot_data, consistency_report):
+    """nuScenes mono3D (FCOS3D / PGD): 3x3 cam2img through mmdet3d's own NuScenesDataset mv_image_based path."""
+    from mmdet3d.datasets import NuScenesDataset
+
+    root = camrot_data / 'nuscenes_demo'
+    pkl = next(root.glob('*.pkl'))
+    load = [dict(type='LoadImageFromFileMono3D'),
+            dict(type='LoadAnnotations3D', with_bbox=True, with_label=True, with_attr_label=True,
+                 with_bbox_3d=True, with_label_3d=True, with_bbox_depth=True)]
+    pack = dict(type='Pack3DDetInputs', keys=['img', 'gt_bboxes', 'gt_bboxes_labels', 'gt_bboxes_3d', 'gt_labels_3d',
+                                              'centers_2d', 'depths'], meta_keys=('img_shape', 'cam2img', 'camrot'))
+
+    def ds(pipe):
+        return NuScenesDataset(data_root=str(root), ann_file=str(pkl), data_prefix=dict(img=''), pipeline=pipe,
+                               modality=dict(use_lidar=False, use_camera=True), load_type='mv_image_based',
+                               box_type_3d='Camera', use_valid_flag=True, filter_empty_gt=False,
+                               test_mode=False)
+    ref = ds(list(load))[0]
+    out = ds(list(load) + [rot(yaw=(3, 3), pitch=0), pack])[0]
+    s = out['data_samples']
+    K0, K1 = np64(ref['cam2img']), np64(s.metainfo['cam2img'])
+    assert K0.shape == (3, 3) and K1.shape == (3, 3)                  # written back as it came
+    rec = s.metainfo['camrot'][-1]
+    b0, b1 = ref['gt_bboxes_3d'], s.gt_instances_3d.bboxes_3d
+    assert len(b0) > 10 and b0.tensor.shape[1] == 9                   # nuScenes boxes carry (vx, vz)
+    P0, P1 = np.eye(4), np.eye(4)
+    P0[:3, :3], P1[:3, :3] = K0, K1                                   # [K | 0]
+    uv0, z0 = _corners_px(b0, P0)
+    uv1, z1 = _corners_px(b1, P1)
+    front = (z0 > 0.1).all(1)
+    err = np.linalg.norm(uv1 - apply_h(rec['H'], uv0.reshape(-1, 2)).reshape(uv0.shape), axis=-1)[front]
+    # 3D: the box frame is the camera frame (3x3 cam2img = zero 4th column), so X' = R X
+    d3 = np.linalg.norm(np64(b1.corners) - np64(b0.corners) @ rec['R'].T, axis=-1).max()
+    uvc, zc = project(P1, np64(b1.gravity_center))
+    consistency_report["nuscenes mono3d pure yaw"] = dict(boxes=int(front.sum()), max_px=float(err.max()),
+                                                         max_m=float(d3))
+    assert err.max() <= 1e-3 and d3 <= 1e-4
+    np.testing.assert_allclose(np64(s.gt_instances_3d.centers_2d), uvc, atol=1e-3)
+    np.testing.assert_allclose(np64(s.gt_instances_3d.depths), zc, atol=1e-4)
+    # velocity (vx, vz) in the camera frame turns with the camera
+    v0 = np.zeros((len(b0), 3))
+    v0[:, [0, 2]] = np64(b0.tensor[:, 7:9])
+    np.testing.assert_allclose(np64(b1.tensor[:, 7:9]), (v0 @ rec['R'].T)[:, [0, 2]], atol=1e-5)
+    assert np.abs(v0).max() > 0.1

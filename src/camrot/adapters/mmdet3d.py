@@ -1,58 +1,37 @@
 """MMDetection3D 1.4 adapter: 3DRot as pipeline transforms (``CameraRotation3D``, ``CameraMirror3D``).
 
-Load it from a config with ``custom_imports = dict(imports=['camrot.adapters.mmdet3d'])``; then
+Load it with ``custom_imports = dict(imports=['camrot.adapters.mmdet3d'])``, then e.g.
+``dict(type='CameraRotation3D', yaw=3, pitch=3, roll=0, prob=0.3)``.
 
-    dict(type='CameraRotation3D', yaw=3, pitch=3, roll=0, prob=0.3)      # MVX-Net, the paper's setting
-    dict(type='CameraMirror3D', prob=0.5)                                 # chirality-safe mono3D flip
-
-Geometry (all of it from :mod:`camrot`; nothing is re-derived here):
-
-- The camera of the *current* image is recovered from the results: ``P = A @ P_cal @ G^-1``,
-  with ``P_cal`` the calibration projection (``lidar2img`` for LiDAR+RGB, ``cam2img`` for mono3D),
-  ``A`` the 2D ops mmdet3d keeps in the meta (``scale_factor``, ``img_crop_offset``, ``flip``; the
-  PointFusion convention, LiDAR+RGB only) and ``G`` the 3D ops recorded in
-  ``transformation_3d_flow`` (``R``, ``S``, ``T``, ``HF``, ``VF``; LiDAR+RGB only).
-  ``camrot.Camera.from_projection`` splits ``P = K [R_e | t_e]``, so the rotation is about the true
-  optical centre even with KITTI's non-zero 4th column of P2.
-- ``camrot.RandomCameraRotation`` draws the angles; ``camrot.rotation`` / ``camrot.mirror`` give
-  the :class:`camrot.CameraTransform` ``T`` whose ``warp_image``, ``apply_points``,
-  ``apply_cuboids`` and ``boxes2d_from_cuboids`` update every target.
-
-What it writes (see docs/mmdet3d.md):
-
-- ``img``, ``img_shape``, ``pad_shape`` (when present), ``cam2img`` / ``lidar2img`` / ``lidar2cam``.
-  After this transform ``lidar2img`` maps the (reverse-3D-augmented) points into *this* image, so
-  PointFusion's ``apply_3d_transformation(..., reverse=True)`` + ``lidar2img`` + later
-  ``scale_factor`` / ``flip`` stay aligned whatever runs before or after. 2D meta that was absorbed
-  (an earlier resize or flip) is reset and kept in the record.
-- ``mode='rig'`` (default; the paper): points and LiDAR boxes rotate about the camera centre,
-  ``lidar2cam`` stays; ``mode='camera-only'``: points and boxes stay, ``lidar2cam`` turns.
-- Mono3D: ``gt_bboxes_3d`` (CameraInstance3DBoxes), ``gt_bboxes``, ``centers_2d``, ``depths``.
-- Yaw-only boxes under pitch/roll: ``box_mode='keep_yaw'`` (default), ``'refit'`` or ``'error'``;
-  the per-sample error is always recorded.
-- ``results['camrot']``: the record (add ``'camrot'`` to ``Pack3DDetInputs.meta_keys`` to keep
-  it in ``data_samples.metainfo``).
+A transform runs as named steps, each a function a multi-view adapter can call per camera:
+:func:`read_camera`, :func:`scene_motion`, :func:`update_calibration`, :func:`update_image`,
+:func:`update_points`, :func:`update_boxes3d`, :func:`update_boxes2d`, :func:`make_record`.
+All geometry comes from :mod:`camrot`. What is read and written, TTA, seeds and the record:
+docs/mmdet3d.md.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from numbers import Real
 from typing import Any, Literal
 
 import numpy as np
 
-from ..geometry.camera import Camera
+from ..geometry.camera import Camera, fliplr_matrix, resize_matrix
 from ..geometry.cuboids import cuboid_corners
 from ..geometry.rigid import motion_in_frame
 from ..geometry.rigid import rigid as _rigid
 from ..geometry.yaw import CAMERA_TO_CANONICAL, BoxMode, yaw_only_fit
 from ..geometry.yaw import R_can as _R_can
 from ..policy import RandomCameraRotation
-from ..transform import CameraTransform, identity, mirror
+from ..transform import CameraTransform
 
 try:  # the adapter is importable without mmdet3d only to give a clear error
     import torch
     from mmcv.transforms import BaseTransform
+    from mmdet3d.datasets.transforms import ObjectRangeFilter
     from mmdet3d.registry import TRANSFORMS
-    from mmdet3d.structures import CameraInstance3DBoxes, LiDARInstance3DBoxes
+    from mmdet3d.structures import CameraInstance3DBoxes, DepthInstance3DBoxes, LiDARInstance3DBoxes
     from mmdet3d.structures.points import BasePoints
 except ImportError as _e:  # pragma: no cover - exercised only without mmdet3d
     raise ImportError("camrot.adapters.mmdet3d needs mmdet3d 1.4 (mmcv 2.1, mmdet 3.3); "
@@ -60,10 +39,16 @@ except ImportError as _e:  # pragma: no cover - exercised only without mmdet3d
 
 Mode = Literal["rig", "camera-only"]
 
-__all__ = ["CameraRotation3D", "CameraMirror3D", "META_KEYS", "RECORD_KEY", "flow_matrix", "pixel_meta_matrix",
-           "yaw_only_fit"]
+__all__ = ["CameraRotation3D", "CameraMirror3D", "ObjectRangeFilter3D", "CameraView", "Boxes3DUpdate", "META_KEYS", "RECORD_KEY",
+           "absorbed_pixel_map", "append_record", "flow_matrix", "make_record", "pixel_meta_matrix",
+           "projection", "read_camera", "scene_motion", "update_boxes2d", "update_boxes3d",
+           "update_calibration", "update_image", "update_points", "yaw_only_fit"]
 
 RECORD_KEY = "camrot"
+#: the object axis a chirality-safe mirror negates in mmdet3d's boxes (x length, y height, z width)
+FREE_AXIS = 2
+#: relative tolerance of the ``lidar2img == cam2img @ lidar2cam`` check (float32 calibrations pass)
+CALIB_RTOL = 1e-5
 
 
 def _pack_meta_keys() -> tuple[str, ...]:
@@ -78,9 +63,6 @@ def _pack_meta_keys() -> tuple[str, ...]:
 #: spell out this tuple (old-style configs cannot import it) and a test keeps them equal.
 META_KEYS: tuple[str, ...] = _pack_meta_keys() + (RECORD_KEY,)
 
-# S maps the mmdet3d camera box frame (x right, y down, z forward) to a canonical up = +z frame.
-_S_CAM = CAMERA_TO_CANONICAL
-
 
 # -- small helpers --------------------------------------------------------------------------------
 
@@ -91,9 +73,9 @@ def _np(a: Any) -> np.ndarray:
 
 
 def _h(M: np.ndarray) -> np.ndarray:
-    """(3,4) or (4,4) -> (4,4) with last row [0, 0, 0, 1]."""
+    """(3,3), (3,4) or (4,4) -> (4,4) with last row [0, 0, 0, 1] (a 3x3 gets a zero 4th column)."""
     out = np.eye(4)
-    out[:3] = M[:3]
+    out[:3, :M.shape[1]] = M[:3]
     return out
 
 
@@ -101,25 +83,41 @@ def _apply(M: np.ndarray, X: np.ndarray) -> np.ndarray:
     return X @ M[:3, :3].T + M[:3, 3]
 
 
-def _projection(name: str, value: Any) -> np.ndarray:
-    """A (4,4) or (3,4) projection as float64 (4,4); anything else is a clear error."""
+def projection(name: str, value: Any, allow_3x3: bool = False) -> np.ndarray:
+    """``results[name]`` as a float64 (4,4) projection; a clear ``ValueError`` naming the key otherwise.
+
+    Accepts (4,4) and (3,4); a (3,3) ``cam2img`` (nuScenes mono3D) only with ``allow_3x3``: it is
+    padded with a zero 4th column, i.e. the camera sits at the origin of the box frame.
+    """
     if value is None:
         raise ValueError(f"CameraRotation3D needs results[{name!r}], got None")
     if isinstance(value, (list, tuple)) and len(value) and np.ndim(value[0]) == 2:
         raise ValueError(f"results[{name!r}] holds {len(value)} cameras; CameraRotation3D handles one image "
                          "(multi-view pipelines are not supported)")
     M = _np(value)
-    if M.shape == (3, 3):
-        raise ValueError(f"results[{name!r}] is 3x3; CameraRotation3D needs the full 4x4 (or 3x4) projection "
-                         "P = K [R | t]: a bare K drops KITTI's non-zero 4th column, so the rotation would not "
-                         "be about camera 2's optical centre. Pad it yourself (np.eye(4) with K in the top-left) "
-                         "only if your camera really sits at the origin of the box frame.")
-    if M.shape not in ((4, 4), (3, 4)):
-        raise ValueError(f"results[{name!r}] must be a 4x4 or 3x4 projection, got shape {M.shape}")
+    if M.shape == (3, 3) and not allow_3x3:
+        raise ValueError(f"results[{name!r}] is 3x3; it must be a 4x4 (or 3x4) matrix")
+    if M.shape not in ((4, 4), (3, 4), (3, 3)):
+        raise ValueError(f"results[{name!r}] must be a 4x4 or 3x4 projection{' (or a 3x3 K)' if allow_3x3 else ''}, "
+                         f"got shape {M.shape}")
     if not np.all(np.isfinite(M)):
         raise ValueError(f"results[{name!r}] is not finite: {M.tolist()}")
     return _h(M)
 
+
+def _check_angle(name: str, value: Any) -> None:
+    """A max angle (a number) or a (low, high) pair of numbers; anything else names the argument."""
+    def num(x: Any) -> bool:
+        return isinstance(x, Real) and not isinstance(x, bool)
+    if num(value):
+        return
+    if isinstance(value, (list, tuple)) and len(value) == 2 and all(num(x) for x in value):
+        return
+    raise TypeError(f"CameraRotation3D: {name} must be a number (max angle in degrees) or a (low, high) pair of "
+                    f"numbers, got {value!r} ({type(value).__name__})")
+
+
+# -- 3D flow and 2D meta: what ran before this transform ------------------------------------------
 
 def flow_matrix(results: dict) -> np.ndarray:
     """The 3D augmentation recorded so far, as a (4,4) matrix ``G`` (current = G @ original), LiDAR frame.
@@ -150,28 +148,115 @@ def flow_matrix(results: dict) -> np.ndarray:
     return G
 
 
-def pixel_meta_matrix(results: dict) -> np.ndarray:
-    """The 2D map (3,3) PointFusion applies after ``lidar2img``: scale, crop, then horizontal flip.
+def _scale(results: dict) -> tuple[float, float] | None:
+    sf = results.get("scale_factor")
+    if sf is None:
+        return None
+    s = np.ravel(_np(sf))
+    return float(s[0]), float(s[1] if s.size > 1 else s[0])
 
-    ``u' = flip(u * scale_factor - img_crop_offset)`` with ``flip(u) = W - u`` on the current
-    ``img_shape`` (mmdet3d's own convention in ``point_sample``).
+
+def _crop(results: dict) -> tuple[float, float] | None:
+    off = results.get("img_crop_offset")
+    if off is None:
+        return None
+    o = np.ravel(_np(off))
+    return float(o[0]), float(o[1])
+
+
+def _translation(o: tuple[float, float]) -> np.ndarray:
+    return np.array([[1.0, 0, -o[0]], [0, 1.0, -o[1]], [0, 0, 1.0]])
+
+
+def _flip_requested(results: dict) -> bool:
+    if not results.get("flip", False):
+        return False
+    if results.get("flip_direction", "horizontal") not in (None, "horizontal"):
+        raise ValueError(f"CameraRotation3D: PointFusion supports only horizontal image flips, got "
+                         f"results['flip_direction']={results.get('flip_direction')!r}")
+    return True
+
+
+def pixel_meta_matrix(results: dict, flip: bool | None = None) -> np.ndarray:
+    """PointFusion's 2D map (3,3) after ``lidar2img``: ``u' = flip(u * scale_factor - img_crop_offset)``.
+
+    ``flip(u) = W - u`` on the current ``img_shape``: mmdet3d's ``point_sample`` convention, which is
+    also how mmdet's ``homography_matrix`` records Resize and RandomFlip. ``flip=None`` reads
+    ``results['flip']``.
     """
     A = np.eye(3)
-    sf = results.get("scale_factor")
-    if sf is not None:
-        s = np.ravel(_np(sf))
-        A = np.diag([s[0], s[1] if s.size > 1 else s[0], 1.0]) @ A
-    off = results.get("img_crop_offset")
-    if off is not None:
-        o = np.ravel(_np(off))
-        A = np.array([[1.0, 0, -o[0]], [0, 1.0, -o[1]], [0, 0, 1.0]]) @ A
-    if results.get("flip", False):
-        if results.get("flip_direction", "horizontal") not in (None, "horizontal"):
-            raise ValueError(f"CameraRotation3D: PointFusion supports only horizontal image flips, got "
-                             f"flip_direction={results.get('flip_direction')!r}")
+    s = _scale(results)
+    if s is not None:
+        A = np.diag([s[0], s[1], 1.0]) @ A
+    o = _crop(results)
+    if o is not None:
+        A = _translation(o) @ A
+    if _flip_requested(results) if flip is None else flip:
         W = float(results["img_shape"][1])
         A = np.array([[-1.0, 0, W], [0, 1.0, 0], [0, 0, 1.0]]) @ A
     return A
+
+
+def _flip_done(results: dict) -> bool:
+    """Whether a requested image flip has run (else it is a request: MultiScaleFlipAug3D presets ``flip``).
+
+    A flip has run when it is recorded: mmdet's Resize / RandomFlip / RandomCrop (RandomFlip3D
+    included) compose each 2D op they run into ``homography_matrix``; without that record,
+    RandomFlip3D's ``'HF'`` in ``transformation_3d_flow`` (it flips the points with the image).
+    """
+    hm = results.get("homography_matrix")
+    if hm is None:
+        return "HF" in (results.get("transformation_3d_flow") or [])
+    hm = _np(hm)
+    return not np.allclose(hm / hm[2, 2], pixel_meta_matrix(results, flip=False), atol=1e-3)
+
+
+def absorbed_pixel_map(results: dict) -> tuple[np.ndarray, dict | None]:
+    """The 2D ops that ran on the image since the calibration, as one exact (3,3) pixel map.
+
+    Resize ``u' = (u + 0.5) s - 0.5`` (``scale_factor``), crop ``u' = u - o`` (``img_crop_offset``),
+    then ``np.fliplr`` ``u' = W-1-u`` (``flip``, on the current width) if it has run (a flip that
+    MultiScaleFlipAug3D only requested stays a request). Returns ``(A, absorbed)`` with
+    ``absorbed`` the meta values behind A (None if there are none).
+    """
+    A, absorbed = np.eye(3), {}
+    s, o = _scale(results), _crop(results)
+    if s is not None and s != (1.0, 1.0):
+        A = resize_matrix(*s) @ A
+        absorbed["scale_factor"] = results["scale_factor"]
+    if o is not None:
+        A = _translation(o) @ A
+        absorbed["img_crop_offset"] = results["img_crop_offset"]
+    if _flip_requested(results) and _flip_done(results):
+        A = fliplr_matrix(int(results["img_shape"][1])) @ A
+        absorbed.update(flip=True, flip_direction=results.get("flip_direction", "horizontal"))
+    return A, (absorbed or None)
+
+
+def _reset_absorbed(results: dict, absorbed: dict) -> None:
+    """The absorbed ops now live in ``lidar2img``: PointFusion must not apply them again."""
+    if "scale_factor" in absorbed:
+        results["scale_factor"] = (1.0, 1.0)
+    results.pop("img_crop_offset", None)
+    if absorbed.get("flip"):
+        results.pop("flip", None)
+        results.pop("flip_direction", None)
+    if "homography_matrix" in results:
+        results["homography_matrix"] = np.eye(3, dtype=np.float32)
+
+
+def _check_lidar2img(results: dict, cam2img: np.ndarray, lidar2cam: np.ndarray) -> np.ndarray:
+    """``lidar2img``, checked against ``cam2img @ lidar2cam`` (derived from them when absent)."""
+    derived = cam2img @ lidar2cam
+    if "lidar2img" not in results:
+        return derived
+    P = projection("lidar2img", results["lidar2img"])
+    diff = float(np.abs(P - derived).max())
+    if diff > CALIB_RTOL * max(float(np.abs(derived).max()), 1.0):
+        raise ValueError(f"results['lidar2img'] disagrees with results['cam2img'] @ results['lidar2cam'] (max entry "
+                         f"difference {diff:.4g}); CameraRotation3D needs one calibration: fix the dataset's "
+                         "matrices, or drop 'lidar2img' to derive it from the other two")
+    return P
 
 
 # -- yaw-only boxes ---------------------------------------------------------------------------------
@@ -181,7 +266,7 @@ def _boxes_to_canonical(boxes: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     t = _np(boxes.tensor)
     if isinstance(boxes, CameraInstance3DBoxes):
         # (x, y, z) bottom centre, (l, h, w), ry about +y (down); gravity centre is y - h/2
-        M = _S_CAM
+        M = CAMERA_TO_CANONICAL
         c = t[:, :3] - np.stack([np.zeros(len(t)), t[:, 4] / 2, np.zeros(len(t))], 1)
         theta = -t[:, 6]
         size = t[:, [3, 4, 5]]
@@ -214,7 +299,293 @@ def _canonical_to_tensor(boxes: Any, M: np.ndarray, theta: np.ndarray, c_can: np
     return t
 
 
-# -- the transform ----------------------------------------------------------------------------------
+def _rotate_velocity(boxes: Any, t: np.ndarray, Rm: np.ndarray) -> None:
+    """Velocity dims (nuScenes: LiDAR (vx, vy), camera (vx, vz)) turned by the box-frame rotation Rm, in place.
+
+    The boxes store the horizontal velocity only, so its new vertical part (under pitch / roll) is dropped.
+    """
+    if t.shape[1] < 9:
+        return
+    ax = [0, 2] if isinstance(boxes, CameraInstance3DBoxes) else [0, 1]
+    v = np.zeros((len(t), 3))
+    v[:, ax] = t[:, 7:9]
+    t[:, 7:9] = (v @ Rm.T)[:, ax]
+
+
+# -- the named steps --------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class CameraView:
+    """The camera of the current image, recovered from a sample's calibration and augmentation meta.
+
+    Attributes:
+        cam: intrinsics and size of the current image.
+        E: (4,4) current frame (points / boxes as they are now) -> this camera's frame.
+        P_cal: (4,4) calibration projection (``lidar2img`` for LiDAR+RGB, ``cam2img`` for mono3D).
+        A: (3,3) exact pixel map of the absorbed 2D ops (image of ``P_cal`` -> current image).
+        G: (4,4) 3D flow so far (current frame = G @ calibration frame); identity for mono3D.
+        absorbed: the meta values behind ``A`` (None if nothing was absorbed).
+        lidar: LiDAR+RGB input (points or LiDAR boxes) rather than mono3D.
+        cam2img_shape: the shape ``cam2img`` came in ((3, 3) for nuScenes mono3D), kept on output.
+    """
+
+    cam: Camera
+    E: np.ndarray
+    P_cal: np.ndarray
+    A: np.ndarray
+    G: np.ndarray
+    absorbed: dict | None
+    lidar: bool
+    cam2img_shape: tuple[int, ...] = (4, 4)
+
+    @property
+    def R_e(self) -> np.ndarray:
+        return self.E[:3, :3]
+
+    @property
+    def t_e(self) -> np.ndarray:
+        return self.E[:3, 3]
+
+
+def _is_lidar(results: dict) -> bool:
+    return "points" in results or isinstance(results.get("gt_bboxes_3d"), LiDARInstance3DBoxes)
+
+
+def check_inputs(results: dict, mode: Mode, name: str = "CameraRotation3D") -> bool:
+    """Refuse what the adapter cannot handle, naming the key; returns whether the input is LiDAR+RGB."""
+    img = results.get("img")
+    if img is None:
+        raise ValueError(f"{name} needs results['img'] (load the image first, e.g. "
+                         "LoadImageFromFile / LoadImageFromFileMono3D)")
+    if isinstance(img, (list, tuple)):
+        raise ValueError(f"{name} handles one image; got a list of {len(img)} (multi-view)")
+    if not isinstance(img, np.ndarray) or img.ndim not in (2, 3):
+        raise ValueError(f"results['img'] must be an (H, W[, C]) numpy array, got {type(img).__name__}")
+    if "depth2img" in results or isinstance(results.get("gt_bboxes_3d"), DepthInstance3DBoxes):
+        raise ValueError(f"{name} does not support depth-frame samples (results['depth2img'], "
+                         "DepthInstance3DBoxes: SUN RGB-D / ImVoteNet in mmdet3d); use camrot's own SUN RGB-D / "
+                         "Omni3D path (camrot.io.sunrgbd, camrot.adapters.omni3d)")
+    if "cam2img" not in results:
+        raise ValueError(f"{name} needs results['cam2img'] (the 4x4 projection P2 of the image, or a 3x3 K); "
+                         "the dataset did not provide it")
+    lidar = _is_lidar(results)
+    if lidar and "lidar2cam" not in results:
+        raise ValueError(f"{name}: LiDAR+RGB input needs results['lidar2cam']")
+    if lidar:  # checked whether or not the transform fires
+        _check_lidar2img(results, projection("cam2img", results["cam2img"], allow_3x3=True),
+                         projection("lidar2cam", results["lidar2cam"]))
+    if not lidar and mode == "camera-only":
+        raise ValueError(f"{name}(mode='camera-only') needs a second sensor (LiDAR points or "
+                         "LiDAR boxes); mono3D boxes live in the camera frame, so they always move (mode='rig')")
+    return lidar
+
+
+def read_camera(results: dict, lidar: bool) -> CameraView:
+    """Step 'camera': the current image's camera, ``P = A @ P_cal @ G^-1`` split by ``Camera.from_projection``.
+
+    LiDAR+RGB reads ``lidar2img`` (checked against ``cam2img @ lidar2cam``), the absorbed 2D ops
+    (:func:`absorbed_pixel_map`) and the 3D flow (:func:`flow_matrix`). Mono3D reads ``cam2img`` as it
+    is (mmdet3d keeps it describing the current image). A 3x3 ``cam2img`` (nuScenes) is padded with a
+    zero 4th column (the camera at the origin of the box frame) and written back as 3x3.
+    """
+    H_img, W_img = results["img"].shape[:2]
+    shape = _np(results["cam2img"]).shape
+    cam2img = projection("cam2img", results["cam2img"], allow_3x3=True)
+    if lidar:
+        lidar2cam = projection("lidar2cam", results["lidar2cam"])
+        P_cal = _check_lidar2img(results, cam2img, lidar2cam)
+        A, absorbed = absorbed_pixel_map(results)
+        G = flow_matrix(results)
+    else:
+        P_cal, A, absorbed, G = cam2img, np.eye(3), None, np.eye(4)
+    cam, R_e, t_e = Camera.from_projection(A @ P_cal[:3] @ np.linalg.inv(G), W_img, H_img)
+    return CameraView(cam, _rigid(R_e, t_e), P_cal, A, G, absorbed, lidar, shape)
+
+
+def scene_motion(T: CameraTransform, view: CameraView, rig: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``(turn, move_base)``: the camera turn in the current frame (4,4), and the scene motion in the
+    calibration frame (identity unless ``rig``: points and boxes move with the camera)."""
+    turn = motion_in_frame(T.R, view.E)
+    G_inv = np.linalg.inv(view.G)
+    return turn, (G_inv @ turn @ view.G if rig else np.eye(4))
+
+
+def update_calibration(results: dict, view: CameraView, T: CameraTransform, turn: np.ndarray,
+                       move_base: np.ndarray, rig: bool) -> np.ndarray:
+    """Step 'calibration': new ``cam2img`` / ``lidar2img`` / ``lidar2cam``; returns the new ``P_cal`` (4,4).
+
+    ``P_new = H A P_cal move_base^-1`` (third row metric), so that with the absorbed 2D meta reset,
+    ``P_new @ G^-1`` maps the current (moved) points into the new image. Camera-only LiDAR+RGB turns
+    ``lidar2cam`` instead of moving the scene.
+    """
+    P_new = _h(T.H @ view.A @ view.P_cal[:3] @ np.linalg.inv(move_base))
+    P_new[:3] /= np.linalg.norm(P_new[2, :3])                          # metric third row (depth)
+    if view.lidar:
+        lidar2cam = projection("lidar2cam", results["lidar2cam"])
+        if not rig:
+            G_inv = np.linalg.inv(view.G)
+            lidar2cam = lidar2cam @ G_inv @ turn @ view.G
+        results["lidar2img"] = P_new
+        results["lidar2cam"] = lidar2cam
+        cam2img = P_new @ np.linalg.inv(lidar2cam)
+        if view.absorbed:
+            _reset_absorbed(results, view.absorbed)
+    else:
+        cam2img = P_new
+    results["cam2img"] = cam2img[:3, :3].copy() if view.cam2img_shape == (3, 3) else cam2img
+    if not view.lidar and "lidar2cam" in results:
+        results["lidar2img"] = P_new @ projection("lidar2cam", results["lidar2cam"])
+    return P_new
+
+
+def update_image(results: dict, T: CameraTransform, interpolation: str = "bilinear", fill: Any = 0) -> None:
+    """Step 'image': warp ``img``; ``img_shape`` and ``pad_shape`` (when present) follow."""
+    results["img"] = T.warp_image(results["img"], interpolation=interpolation, fill=fill)
+    results["img_shape"] = (T.dst.height, T.dst.width)
+    if "pad_shape" in results:
+        results["pad_shape"] = (T.dst.height, T.dst.width)
+
+
+def update_points(results: dict, view: CameraView, T: CameraTransform) -> None:
+    """Step 'points' (rig mode): ``points`` turn about the optical centre, ``X' = E^-1 R E X``."""
+    if "points" not in results:
+        return
+    pts: BasePoints = results["points"]
+    X = _np(pts.tensor[:, :3])
+    X_new = _apply(np.linalg.inv(view.E), T.apply_points(_apply(view.E, X)))
+    pts.tensor[:, :3] = torch.as_tensor(X_new, dtype=pts.tensor.dtype, device=pts.tensor.device)
+
+
+@dataclass
+class Boxes3DUpdate:
+    """What :func:`update_boxes3d` did: the exact cuboids in the new camera frame and the yaw-only error.
+
+    ``cuboids``: (R (N,3,3), centre (N,3), size (N,3)) or None without boxes; ``corner_errors``
+    (N,) metres between the exact and the stored yaw-only boxes; ``max_px`` the same in pixels.
+    """
+
+    cuboids: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    corner_errors: list = field(default_factory=list)
+    max_px: float = 0.0
+
+    @property
+    def max_error(self) -> float:
+        return float(max(self.corner_errors)) if self.corner_errors else 0.0
+
+
+def update_boxes3d(results: dict, view: CameraView, T: CameraTransform, rig: bool, turn: np.ndarray,
+                   box_mode: BoxMode = "keep_yaw", error_tol: float = 1e-6) -> Boxes3DUpdate:
+    """Step '3D boxes': ``gt_bboxes_3d`` turn with the scene (rig) and are stored as the nearest yaw-only boxes.
+
+    Camera-only: the boxes stay; only their camera-frame pose (returned) turns. Velocity dims follow the
+    rotation. ``box_mode='error'`` raises when the yaw-only fit is off by more than ``error_tol`` metres.
+    """
+    boxes = results.get("gt_bboxes_3d")
+    if boxes is None or len(boxes) == 0:
+        return Boxes3DUpdate()
+    M, R_can, c_can, size = _boxes_to_canonical(boxes)
+    R_f, c_f = M.T @ R_can, c_can @ M                                   # box frame (current)
+    R_e, t_e = view.R_e, view.t_e
+    R_c, c_c = R_e @ R_f, c_f @ R_e.T + t_e                             # camera frame
+    if not rig:  # camera-only: the boxes stay in their frame; the camera frame turns
+        return Boxes3DUpdate((T.R @ R_c, c_c @ T.R.T, size), [0.0] * len(boxes))
+    R_c, c_c, size = T.apply_cuboids(R_c, c_c, size, free_axis=FREE_AXIS, chirality="safe")
+    R_f2, c_f2 = R_e.T @ R_c, (c_c - t_e) @ R_e
+    theta, c_fit, s_fit, err = yaw_only_fit(M @ R_f2, c_f2 @ M.T, size, box_mode)
+    if box_mode == "error" and err.max() > error_tol:
+        raise ValueError(
+            f"CameraRotation3D(box_mode='error'): the rotation tilts yaw-only boxes; the nearest yaw-only box "
+            f"is off by up to {err.max():.4f} m at a corner (tolerance {error_tol} m). Use box_mode='keep_yaw' "
+            "or 'refit', or roll=pitch=0.")
+    new_t = _canonical_to_tensor(boxes, M, theta, c_fit, s_fit)
+    _rotate_velocity(boxes, new_t, turn[:3, :3])
+    boxes.tensor = torch.as_tensor(new_t, dtype=boxes.tensor.dtype, device=boxes.tensor.device)
+    # pixel error of the yaw-only corners in the new image
+    exact = cuboid_corners(R_c, c_c, size).reshape(-1, 3)
+    fit = cuboid_corners(R_e @ M.T @ _R_can(theta), (c_fit @ M) @ R_e.T + t_e, s_fit).reshape(-1, 3)
+    front = (exact[:, 2] > 0.05) & (fit[:, 2] > 0.05)
+    max_px = 0.0
+    if front.any():
+        u1, u2 = T.dst.project(exact[front])[0], T.dst.project(fit[front])[0]
+        max_px = float(np.linalg.norm(u1 - u2, axis=1).max())
+    return Boxes3DUpdate((R_c, c_c, size), err.tolist(), max_px)
+
+
+def _clip_to_image(b: np.ndarray, width: int, height: int) -> np.ndarray:
+    """mmdet3d's 2D box convention: clipped to [0, W] x [0, H] (its converter's ``post_process_coords``)."""
+    out = b.copy()
+    out[:, 0::2] = np.clip(out[:, 0::2], 0.0, width)
+    out[:, 1::2] = np.clip(out[:, 1::2], 0.0, height)
+    return out
+
+
+def update_boxes2d(results: dict, T: CameraTransform, boxes3d: Boxes3DUpdate, P_img: np.ndarray,
+                   bbox2d: str = "cuboid") -> None:
+    """Step '2D boxes': ``gt_bboxes`` (clipped to mmdet3d's [0, W] x [0, H]), ``centers_2d``, ``depths``.
+
+    ``bbox2d='cuboid'`` recomputes a 2D box from its 3D box (tight, near-plane clipped); otherwise, or
+    without a matching 3D box, it is the box of the four warped corners (a loose bound). ``P_img``
+    (4,4) maps the current box frame into the new image (for ``centers_2d`` / ``depths``).
+    """
+    cub = boxes3d.cuboids
+    gt2d = results.get("gt_bboxes")
+    if gt2d is not None and len(gt2d) > 0:
+        b = _np(gt2d.tensor if hasattr(gt2d, "tensor") else gt2d)
+        if bbox2d == "cuboid" and cub is not None and len(b) == len(cub[0]):
+            nb, _ = T.boxes2d_from_cuboids(*cub, clip=False)
+        else:
+            nb, _ = T.apply_boxes2d(b, clip=False)
+        nb = _clip_to_image(np.where(np.isfinite(nb), nb, 0.0), T.dst.width, T.dst.height)
+        if hasattr(gt2d, "tensor"):
+            gt2d.tensor = torch.as_tensor(nb, dtype=gt2d.tensor.dtype)
+        else:
+            results["gt_bboxes"] = nb.astype(gt2d.dtype if isinstance(gt2d, np.ndarray) else np.float32)
+    boxes = results.get("gt_bboxes_3d")
+    if cub is not None and ("centers_2d" in results or "depths" in results):
+        gc = _np(boxes.gravity_center)
+        p = np.concatenate([gc, np.ones((len(gc), 1))], 1) @ P_img[:3].T
+        if "centers_2d" in results:
+            results["centers_2d"] = (p[:, :2] / p[:, 2:3]).astype(np.float32)
+        if "depths" in results:
+            results["depths"] = p[:, 2].astype(np.float32)
+
+
+def make_record(params: RandomCameraRotation.Params, lidar: bool, mode: Mode, box_mode: str,
+                transform: str = "CameraRotation3D", view: CameraView | None = None,
+                T: CameraTransform | None = None, boxes3d: Boxes3DUpdate | None = None,
+                move_base: np.ndarray | None = None) -> dict[str, Any]:
+    """Step 'record': what one transform did (``applied=False`` and no matrices when it did not fire)."""
+    rec: dict[str, Any] = dict(transform=transform, applied=False, kind="lidar" if lidar else "mono",
+                               mode=mode if lidar else "rig", yaw=params.yaw, pitch=params.pitch, roll=params.roll,
+                               mirrored=params.mirrored, box_mode=box_mode, max_corner_error=0.0,
+                               max_corner_error_px=0.0)
+    if T is None or view is None:
+        return rec
+    b = boxes3d or Boxes3DUpdate()
+    rec.update(applied=True, R=T.R.copy(), H=T.H.copy(), K_src=view.cam.K.copy(), K_dst=T.dst.K.copy(),
+               src_shape=(view.cam.height, view.cam.width), dst_shape=(T.dst.height, T.dst.width),
+               scene_motion=np.eye(4) if move_base is None else move_base.copy(),
+               corner_errors=list(b.corner_errors), max_corner_error=b.max_error, max_corner_error_px=b.max_px)
+    if view.absorbed:
+        rec["absorbed_2d"] = dict(view.absorbed)
+    return rec
+
+
+def append_record(results: dict, record: dict) -> list:
+    """Add one transform's record to ``results['camrot']``: a list, one record per 3DRot transform, in order."""
+    records = results.get(RECORD_KEY)
+    if records is None:
+        records = []
+    elif isinstance(records, dict):
+        records = [records]
+    else:
+        records = list(records)
+    records.append(record)
+    results[RECORD_KEY] = records
+    return records
+
+
+# -- the transforms ---------------------------------------------------------------------------------
 
 def _registered(cls: type) -> type:
     return TRANSFORMS.register_module(force=True)(cls)
@@ -238,11 +609,13 @@ class CameraRotation3D(BaseTransform):
         error_tol: corner error [m] tolerated by ``box_mode='error'``.
         canvas: ``'expand'`` (the paper: padding + principal-point realignment), ``'same'`` or ``'valid'``.
         max_canvas, on_overflow: the canvas bound of :func:`camrot.rotation`.
-        bbox2d: ``'cuboid'`` (2D boxes recomputed from the rotated 3D boxes, conventions.md: update rules) or ``'corners'``
-            (the box of the four warped corners: a loose bound). Boxes without a 3D box use ``'corners'``.
+        bbox2d: ``'cuboid'`` (2D boxes recomputed from the rotated 3D boxes, conventions.md: update rules)
+            or ``'corners'`` (the box of the four warped corners: a loose bound). Boxes without a 3D box use
+            ``'corners'``.
         interpolation, fill: image warp settings.
-        seed: None draws from numpy's global RNG (seeded per worker by mmengine); an int gives
-            camrot's own reproducible, worker-safe stream.
+        seed: None draws from numpy's global RNG (seeded per worker by mmengine; nothing is drawn when
+            ``prob`` and ``mirror`` are 0); an int gives camrot's own reproducible, worker-safe stream.
+            docs/mmdet3d.md: seeds, for what each means across epochs.
     """
 
     def __init__(self, yaw: Any = 3.0, pitch: Any = 3.0, roll: Any = 0.0, prob: float = 0.3,
@@ -250,6 +623,8 @@ class CameraRotation3D(BaseTransform):
                  error_tol: float = 1e-6, canvas: str = "expand", max_canvas: float = 3.0,
                  on_overflow: str = "error", bbox2d: str = "cuboid", interpolation: str = "bilinear",
                  fill: Any = 0, seed: int | None = None) -> None:
+        for name, value in (("yaw", yaw), ("pitch", pitch), ("roll", roll)):
+            _check_angle(name, value)
         if mode not in ("rig", "camera-only"):
             raise ValueError(f"mode must be 'rig' or 'camera-only', got {mode!r}")
         if box_mode not in ("keep_yaw", "refit", "error"):
@@ -267,160 +642,44 @@ class CameraRotation3D(BaseTransform):
         return (f"{type(self).__name__}(yaw={p.yaw}, pitch={p.pitch}, roll={p.roll}, prob={p.p}, "
                 f"mirror={p.mirror}, mode={self.mode!r}, box_mode={self.box_mode!r}, canvas={p.canvas!r})")
 
-    # -- randomness --
+    @property
+    def scale(self) -> None:
+        return None
+
+    @scale.setter
+    def scale(self, value: Any) -> None:
+        # MultiScaleFlipAug3D sets `.scale` on its first inner transform, meant for a Resize
+        raise ValueError(f"{type(self).__name__} is the first transform inside MultiScaleFlipAug3D, which sets "
+                         f"`.scale = {value!r}` on its first transform for a Resize; put the Resize first "
+                         f"(docs/mmdet3d.md: test-time augmentation)")
+
     def _params(self) -> RandomCameraRotation.Params:
+        p = self.policy
+        if p.p == 0.0 and p.mirror == 0.0:  # nothing can fire: draw nothing (keeps later transforms' draws)
+            return RandomCameraRotation.Params(False, 0.0, 0.0, 0.0, False)
         rng = None if self.seed is not None else np.random.default_rng(np.random.randint(0, 2**31 - 1))
-        return self.policy.sample_params(rng)
+        return p.sample_params(rng)
 
-    def _build(self, cam: Camera, params: RandomCameraRotation.Params) -> CameraTransform:
-        return self.policy.build(cam, params)
-
-    # -- main --
     def transform(self, results: dict) -> dict:
-        img = results.get("img")
-        if img is None:
-            raise ValueError(f"{type(self).__name__} needs results['img'] (load the image first, e.g. "
-                             "LoadImageFromFile / LoadImageFromFileMono3D)")
-        if isinstance(img, (list, tuple)):
-            raise ValueError(f"{type(self).__name__} handles one image; got a list of {len(img)} (multi-view)")
-        if not isinstance(img, np.ndarray) or img.ndim not in (2, 3):
-            raise ValueError(f"results['img'] must be an (H, W[, C]) numpy array, got {type(img).__name__}")
-        if "cam2img" not in results:
-            raise ValueError(f"{type(self).__name__} needs results['cam2img'] (the 4x4 projection P2 of the "
-                             "image); the dataset did not provide it")
-        cam2img = _projection("cam2img", results["cam2img"])
-        boxes = results.get("gt_bboxes_3d")
-        lidar = "points" in results or isinstance(boxes, LiDARInstance3DBoxes)
-        if lidar and "lidar2cam" not in results:
-            raise ValueError(f"{type(self).__name__}: LiDAR+RGB input needs results['lidar2cam']")
-        if not lidar and self.mode == "camera-only":
-            raise ValueError(f"{type(self).__name__}(mode='camera-only') needs a second sensor (LiDAR points or "
-                             "LiDAR boxes); mono3D boxes live in the camera frame, so they always move (mode='rig')")
-
+        name = type(self).__name__
+        lidar = check_inputs(results, self.mode, name)
         params = self._params()
-        record: dict[str, Any] = dict(applied=False, kind="lidar" if lidar else "mono",
-                                      mode=self.mode if lidar else "rig", yaw=params.yaw, pitch=params.pitch,
-                                      roll=params.roll, mirrored=params.mirrored, box_mode=self.box_mode,
-                                      max_corner_error=0.0, max_corner_error_px=0.0)
         if not params.fired and not params.mirrored:
-            results[RECORD_KEY] = record
+            append_record(results, make_record(params, lidar, self.mode, self.box_mode, name))
             return results
-
-        H_img, W_img = img.shape[:2]
-        if lidar:
-            lidar2cam = _projection("lidar2cam", results["lidar2cam"])
-            P_cal = (_projection("lidar2img", results["lidar2img"]) if "lidar2img" in results
-                     else cam2img @ lidar2cam)
-            A = pixel_meta_matrix(results)
-            G = flow_matrix(results)
-        else:
-            lidar2cam = None
-            P_cal, A, G = cam2img, np.eye(3), np.eye(4)
-        G_inv = np.linalg.inv(G)
-        P_cur = A @ P_cal[:3] @ G_inv                       # current frame -> current image
-        cam, R_e, t_e = Camera.from_projection(P_cur, W_img, H_img)
-        E = _rigid(R_e, t_e)                                # current frame -> camera frame
-        T = self._build(cam, params)
-        rig = (self.mode == "rig") or not lidar
-        turn = motion_in_frame(T.R, E)                                # camera turn, current frame
-        move_cur = turn if rig else np.eye(4)                          # scene motion, current frame
-        move_base = G_inv @ move_cur @ G                               # the same, calibration frame
-
-        # calibration: new P_cal so that (A reset to I) P_cal_new @ G^-1 @ X_new lands in the new image
-        P_new = _h(T.H @ A @ P_cal[:3] @ np.linalg.inv(move_base))
-        P_new[:3] /= np.linalg.norm(P_new[2, :3])                     # metric third row (depth)
-        if lidar:
-            if rig:
-                lidar2cam_new = lidar2cam
-            else:
-                Q = lidar2cam @ (G_inv @ turn @ G) @ np.linalg.inv(lidar2cam)
-                lidar2cam_new = Q @ lidar2cam
-            results["lidar2img"] = P_new.astype(np.float64)
-            results["lidar2cam"] = lidar2cam_new
-            results["cam2img"] = P_new @ np.linalg.inv(lidar2cam_new)
-        else:
-            results["cam2img"] = P_new
-            if "lidar2cam" in results:
-                results["lidar2img"] = P_new @ _projection("lidar2cam", results["lidar2cam"])
-        if lidar and not np.allclose(A, np.eye(3)):
-            record["absorbed_2d"] = {k: results.get(k) for k in ("scale_factor", "img_crop_offset", "flip",
-                                                                 "flip_direction")}
-            results["scale_factor"] = (1.0, 1.0)
-            results.pop("img_crop_offset", None)
-            results.pop("flip", None)
-            results.pop("flip_direction", None)
-
-        # image
-        results["img"] = T.warp_image(img, interpolation=self.interpolation, fill=self.fill)
-        results["img_shape"] = (T.dst.height, T.dst.width)
-        if "pad_shape" in results:
-            results["pad_shape"] = (T.dst.height, T.dst.width)
-
-        # points
-        if rig and "points" in results:
-            pts: BasePoints = results["points"]
-            X = _np(pts.tensor[:, :3])
-            X_new = _apply(np.linalg.inv(E), T.apply_points(_apply(E, X)))
-            pts.tensor[:, :3] = torch.as_tensor(X_new, dtype=pts.tensor.dtype, device=pts.tensor.device)
-
-        # 3D boxes, then the 2D quantities derived from them
-        cub = None
-        if boxes is not None and len(boxes) > 0:
-            M, R_can, c_can, size = _boxes_to_canonical(boxes)
-            R_f, c_f = M.T @ R_can, c_can @ M                     # box frame (current)
-            R_c, c_c = R_e @ R_f, c_f @ R_e.T + t_e               # camera frame
-            if rig:
-                R_c, c_c, size = T.apply_cuboids(R_c, c_c, size, free_axis=2, chirality="safe")
-            else:  # camera-only: the boxes stay in their frame; the camera frame turns
-                R_c, c_c = T.R @ R_c, c_c @ T.R.T
-            cub = (R_c, c_c, size)
-            if rig:
-                R_f2, c_f2 = R_e.T @ R_c, (c_c - t_e) @ R_e
-                theta, c_fit, s_fit, err = yaw_only_fit(M @ R_f2, c_f2 @ M.T, size, self.box_mode)
-                record["corner_errors"] = err.tolist()
-                record["max_corner_error"] = float(err.max())
-                if self.box_mode == "error" and err.max() > self.error_tol:
-                    raise ValueError(
-                        f"{type(self).__name__}(box_mode='error'): the rotation (yaw={params.yaw:.3f}, "
-                        f"pitch={params.pitch:.3f}, roll={params.roll:.3f}) tilts yaw-only boxes; the nearest "
-                        f"yaw-only box is off by up to {err.max():.4f} m at a corner (tolerance "
-                        f"{self.error_tol} m). Use box_mode='keep_yaw' or 'refit', or roll=pitch=0.")
-                new_t = _canonical_to_tensor(boxes, M, theta, c_fit, s_fit)
-                boxes.tensor = torch.as_tensor(new_t, dtype=boxes.tensor.dtype, device=boxes.tensor.device)
-                # pixel error of the yaw-only corners in the new image
-                ex = cuboid_corners(R_c, c_c, size).reshape(-1, 3)
-                fit_c = cuboid_corners(R_e @ M.T @ _R_can(theta), (c_fit @ M) @ R_e.T + t_e,
-                                       s_fit).reshape(-1, 3)
-                front = (ex[:, 2] > 0.05) & (fit_c[:, 2] > 0.05)
-                if front.any():
-                    u1, u2 = T.dst.project(ex[front])[0], T.dst.project(fit_c[front])[0]
-                    record["max_corner_error_px"] = float(np.linalg.norm(u1 - u2, axis=1).max())
-            if "centers_2d" in results or "depths" in results:
-                gc = _np(boxes.gravity_center)
-                p = np.concatenate([gc, np.ones((len(gc), 1))], 1) @ (
-                    P_new[:3].T if not lidar else (P_new @ G_inv)[:3].T)
-                if "centers_2d" in results:
-                    results["centers_2d"] = (p[:, :2] / p[:, 2:3]).astype(np.float32)
-                if "depths" in results:
-                    results["depths"] = p[:, 2].astype(np.float32)
-
-        gt2d = results.get("gt_bboxes")
-        if gt2d is not None and len(gt2d) > 0:
-            b = _np(gt2d.tensor if hasattr(gt2d, "tensor") else gt2d)
-            if self.bbox2d == "cuboid" and cub is not None and len(b) == len(cub[0]):
-                nb, front = T.boxes2d_from_cuboids(*cub)
-            else:
-                nb, front = T.apply_boxes2d(b)
-            nb = np.where(np.isfinite(nb), nb, 0.0)
-            if hasattr(gt2d, "tensor"):
-                gt2d.tensor = torch.as_tensor(nb, dtype=gt2d.tensor.dtype)
-            else:
-                results["gt_bboxes"] = nb.astype(gt2d.dtype if isinstance(gt2d, np.ndarray) else np.float32)
-
-        record.update(applied=True, R=T.R.copy(), H=T.H.copy(), K_src=cam.K.copy(), K_dst=T.dst.K.copy(),
-                      src_shape=(H_img, W_img), dst_shape=(T.dst.height, T.dst.width),
-                      scene_motion=move_base.copy() if rig else np.eye(4))
-        results[RECORD_KEY] = record
+        rig = self.mode == "rig" or not lidar
+        view = read_camera(results, lidar)                                          # camera
+        T = self.policy.build(view.cam, params)
+        turn, move_base = scene_motion(T, view, rig)
+        P_new = update_calibration(results, view, T, turn, move_base, rig)         # calibration
+        update_image(results, T, self.interpolation, self.fill)                     # image
+        if rig:
+            update_points(results, view, T)                                         # points
+        boxes3d = update_boxes3d(results, view, T, rig, turn, self.box_mode, self.error_tol)  # 3D boxes
+        P_img = P_new @ np.linalg.inv(view.G) if lidar else P_new
+        update_boxes2d(results, T, boxes3d, P_img, self.bbox2d)                     # 2D boxes
+        append_record(results, make_record(params, lidar, self.mode, self.box_mode, name, view, T, boxes3d,
+                                           move_base if rig else None))             # record
         return results
 
 
@@ -431,7 +690,7 @@ class CameraMirror3D(CameraRotation3D):
     Replaces ``RandomFlip3D`` for images: cx' = W-1-cx (not W-cx), the 4th column of P2 is kept
     consistent (the mirror is about camera 2's centre, not the origin of the label frame), boxes keep
     det +1 (``camrot.mirror`` + ``apply_cuboids(chirality='safe')``), ``centers_2d``, ``depths``,
-    ``gt_bboxes`` follow. Records ``results['camrot']['mirrored']``.
+    ``gt_bboxes`` follow. Appends its own record to ``results['camrot']`` (``mirrored``).
     """
 
     def __init__(self, prob: float = 0.5, mode: Mode = "rig", bbox2d: str = "cuboid",
@@ -439,8 +698,26 @@ class CameraMirror3D(CameraRotation3D):
         super().__init__(yaw=0.0, pitch=0.0, roll=0.0, prob=0.0, mirror=prob, mode=mode,
                          box_mode="keep_yaw", canvas="same", bbox2d=bbox2d, seed=seed)
 
-    def _build(self, cam: Camera, params: RandomCameraRotation.Params) -> CameraTransform:
-        return mirror(cam) if params.mirrored else identity(cam)
-
     def __repr__(self) -> str:
         return f"CameraMirror3D(prob={self.policy.mirror}, mode={self.mode!r})"
+
+
+@_registered
+class ObjectRangeFilter3D(ObjectRangeFilter):
+    """mmdet3d's ``ObjectRangeFilter`` that also checks z: keeps LiDAR boxes whose gravity centre lies in the range.
+
+    ``ObjectRangeFilter`` checks x / y only. In rig mode a pitch moves a far object up or down by about
+    distance x sin(pitch), out of the voxeliser's z range, whose points are then dropped: without this
+    filter such a box stays a target with no points (docs/mmdet3d.md: z-range in rig mode).
+    """
+
+    def transform(self, input_dict: dict) -> dict:
+        input_dict = super().transform(input_dict)
+        boxes = input_dict["gt_bboxes_3d"]
+        if not isinstance(boxes, LiDARInstance3DBoxes) or len(boxes) == 0:
+            return input_dict
+        z = boxes.gravity_center[:, 2]
+        keep = ((z >= float(self.pcd_range[2])) & (z <= float(self.pcd_range[5]))).numpy().astype(bool)
+        input_dict["gt_bboxes_3d"] = boxes[torch.from_numpy(keep)]
+        input_dict["gt_labels_3d"] = input_dict["gt_labels_3d"][keep]
+        return input_dict
