@@ -316,11 +316,9 @@ class OpenCVSampler:
         if self._valid is None:
             from ..backends.opencv import footprint_mask
             wd, hd = self.dst_size
-            v = np.ones((len(self.H), hd, wd), bool)
-            for b in range(len(self.H)):
-                if b not in self.exact:
-                    v[b] = footprint_mask(self.H[b], self.H_inv[b], self.src_size, self.dst_size)
-            self._valid = torch.from_numpy(v)
+            v = [np.ones((hd, wd), bool) if b in self.exact else
+                 footprint_mask(self.H[b], self.H_inv[b], self.src_size, self.dst_size) for b in range(len(self.H))]
+            self._valid = torch.from_numpy(v[0][None] if len(v) == 1 else np.stack(v))
         return self._valid
 
     def _warp(self, x: torch.Tensor, interpolation: str, fill: Any) -> torch.Tensor:
