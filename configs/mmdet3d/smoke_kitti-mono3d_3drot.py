@@ -2,7 +2,8 @@
 # CameraRotation3D rotates about camera 2's true optical centre (P2's 4th column is kept
 # consistent); CameraMirror3D replaces RandomFlip3D (cx' = W-1-cx, P2's 4th column handled).
 # Boxes are yaw-only: box_mode='keep_yaw' records the corner error it introduces in
-# results['camrot'] (max ~0.10 m on KITTI cars at +-3 deg pitch; see docs/mmdet3d.md).
+# results['camrot'] (max ~0.11 m on KITTI cars at +-3 deg pitch; see docs/mmdet3d.md). Each 3DRot
+# transform appends its own record there: metainfo['camrot'] is [rotation record, mirror record].
 _base_ = ['mmdet3d::smoke/smoke_dla34_dlaneck_gn-all_4xb8-6x_kitti-mono3d.py']
 
 custom_imports = dict(imports=['camrot.adapters.mmdet3d'], allow_failed_imports=False)

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..geometry.camera import Camera, fliplr_matrix, resize_matrix
 from ..geometry.cuboids import cuboid_corners
+from ..geometry.mirrors import FREE_AXIS
 from ..geometry.rigid import motion_in_frame
 from ..geometry.rigid import rigid as _rigid
 from ..geometry.yaw import CAMERA_TO_CANONICAL, BoxMode, yaw_only_fit
@@ -45,8 +46,6 @@ __all__ = ["CameraRotation3D", "CameraMirror3D", "ObjectRangeFilter3D", "CameraV
            "update_calibration", "update_image", "update_points", "yaw_only_fit"]
 
 RECORD_KEY = "camrot"
-#: the object axis a chirality-safe mirror negates in mmdet3d's boxes (x length, y height, z width)
-FREE_AXIS = 2
 #: relative tolerance of the ``lidar2img == cam2img @ lidar2cam`` check (float32 calibrations pass)
 CALIB_RTOL = 1e-5
 
