@@ -18,6 +18,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ..geometry.camera import Camera, fliplr_matrix, resize_matrix
+from ..geometry.canvas import DEFAULT_MAX_CANVAS
 from ..geometry.cuboids import cuboid_corners
 from ..geometry.mirrors import FREE_AXIS
 from ..geometry.rigid import motion_in_frame
@@ -619,7 +620,7 @@ class CameraRotation3D(BaseTransform):
 
     def __init__(self, yaw: Any = 3.0, pitch: Any = 3.0, roll: Any = 0.0, prob: float = 0.3,
                  mirror: float = 0.0, mode: Mode = "rig", box_mode: BoxMode = "keep_yaw",
-                 error_tol: float = 1e-6, canvas: str = "expand", max_canvas: float = 3.0,
+                 error_tol: float = 1e-6, canvas: str = "expand", max_canvas: float = DEFAULT_MAX_CANVAS,
                  on_overflow: str = "error", bbox2d: str = "cuboid", interpolation: str = "bilinear",
                  fill: Any = 0, seed: int | None = None) -> None:
         for name, value in (("yaw", yaw), ("pitch", pitch), ("roll", roll)):
