@@ -382,7 +382,7 @@ class OpenCVSampler:
         for b in range(len(self.H)):
             if self.exact.get(b, None) != ():  # an exact identity keeps its values
                 for c in range(on.shape[1]):
-                    update_by_w(on[b, c], self.H_inv[b], update)
+                    update_by_w(on[b, c], self.H_inv[b], update)  # in row blocks that stay in cache
         if not plain_fill:
             out.masked_fill_(~self.valid[:, None], float(fill))
         if integer:
