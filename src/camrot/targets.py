@@ -39,6 +39,8 @@ class Target:
         options: names of :func:`apply` options forwarded as keywords when given.
         handler: ``fn(T, value, **kwargs) -> dict of updated keys`` for targets whose update is
             more than one method call (several output keys, layouts to unpack).
+        option_keywords: option -> method keyword, for options that reach the method under another
+            name (e.g. ``depth_fill`` -> ``fill``), so one :func:`apply` call carries a value per rule.
     """
 
     key: str
@@ -46,11 +48,12 @@ class Target:
     siblings: Mapping[str, str] = field(default_factory=dict)
     options: tuple[str, ...] = ()
     handler: Handler | None = None
+    option_keywords: Mapping[str, str] = field(default_factory=dict)
 
     def __call__(self, T: Any, value: Any, sample: Mapping[str, Any] | None = None, **options: Any) -> dict:
         """The updated keys for ``value`` (``sample`` supplies the siblings)."""
         kw = {arg: sample[k] for k, arg in self.siblings.items() if sample is not None and sample.get(k) is not None}
-        kw.update({k: v for k, v in options.items() if k in self.options})
+        kw.update({self.option_keywords.get(k, k): v for k, v in options.items() if k in self.options})
         if self.handler is not None:
             return self.handler(T, value, **kw)
         fn = getattr(T, self.method, None)
@@ -63,20 +66,24 @@ TARGETS: dict[str, Target] = {}
 
 
 def register_target(key: str, method: str | None = None, siblings: Mapping[str, str] | None = None,
-                    options: tuple[str, ...] = ()) -> Any:
+                    options: tuple[str, ...] | Mapping[str, str] = ()) -> Any:
     """Add a rule for sample key ``key``.
 
     With ``method``, registers at once (``T.method(value)`` updates ``key``). Without it, returns a
-    decorator over a handler ``fn(T, value, **kwargs) -> {key: new_value, ...}``.
+    decorator over a handler ``fn(T, value, **kwargs) -> {key: new_value, ...}``. ``options`` names
+    the :func:`apply` options the rule takes: a tuple (passed under the same names) or a mapping
+    option -> keyword (e.g. ``{"depth_fill": "fill"}``).
     """
     if not isinstance(key, str) or not key:
         raise TypeError(f"a target key must be a non-empty str, got {key!r}")
+    renamed = dict(options) if isinstance(options, Mapping) else {}
+    names = tuple(options)
     if method is not None:
-        TARGETS[key] = Target(key, method, dict(siblings or {}), tuple(options))
+        TARGETS[key] = Target(key, method, dict(siblings or {}), names, option_keywords=renamed)
         return TARGETS[key]
 
     def deco(fn: Handler) -> Handler:
-        TARGETS[key] = Target(key, None, dict(siblings or {}), tuple(options), fn)
+        TARGETS[key] = Target(key, None, dict(siblings or {}), names, fn, renamed)
         return fn
     return deco
 
@@ -84,7 +91,9 @@ def register_target(key: str, method: str | None = None, siblings: Mapping[str, 
 for _key, _method in [("depth", "warp_depth"), ("disparity", "warp_disparity"), ("range", "warp_range"),
                       ("mask", "warp_mask"), ("segmentation", "warp_segmentation"), ("nocs", "warp_nocs"),
                       ("normals", "warp_normals"), ("pointmap", "warp_pointmap"), ("gravity", "apply_gravity")]:
-    register_target(_key, _method)
+    # a dense map's fill value has its own option name (image's ``fill`` never reaches a depth map)
+    fills = {f"{_key}_fill": "fill"} if _key not in ("normals", "gravity") else {}
+    register_target(_key, _method, options=fills)
 register_target("image", "warp_image", options=("interpolation", "fill"))
 register_target("points", "apply_points", siblings={"points_mask": "mask"})
 
@@ -175,16 +184,40 @@ def apply(T: Any, sample: Mapping[str, Any], **options: Any) -> dict:
     """
     if not isinstance(sample, Mapping):
         raise TypeError(f"sample must be a dict, got {type(sample).__name__}")
+    out = dict(sample)
+    out.update(apply_keys(T, sample, {k: k for k in sample if k in TARGETS}, **options))
+    out["valid_mask"] = T.valid_mask()
+    out["transform"] = T
+    return out
+
+
+def apply_keys(T: Any, sample: Mapping[str, Any], keys: Mapping[str, str], **options: Any) -> dict:
+    """The table's rules under a framework's own key names (how the adapters use the table).
+
+    ``keys`` maps a sample key to the table key whose rule updates it, e.g.
+    ``{"img": "image", "depth_gt": "depth"}``; several sample keys may share a rule. Each listed key
+    whose value is not None is updated; ``options`` are those of :func:`apply` (e.g. ``fill``,
+    ``depth_fill``). A rule's siblings are read from ``sample`` under their table names after
+    renaming. Returns only the updated keys, under the sample's names (a rule's extra output
+    ``<table key>_x``, e.g. ``keypoints_visible``, becomes ``<sample key>_x``); nothing is
+    mutated and no ``valid_mask`` is added.
+    """
+    if not isinstance(sample, Mapping):
+        raise TypeError(f"sample must be a dict, got {type(sample).__name__}")
+    bad = {k: t for k, t in keys.items() if t not in TARGETS}
+    if bad:
+        raise KeyError(f"keys {bad} name no target; known: {sorted(TARGETS)}")
     unknown = set(options) - _known_options()
     if unknown:
         raise TypeError(f"unknown target options {sorted(unknown)}; known: {sorted(_known_options())}")
-    out = dict(sample)
-    for key, value in sample.items():
-        rule = TARGETS.get(key)
-        if rule is not None and value is not None:
-            out.update(rule(T, value, sample, **options))
-    out["valid_mask"] = T.valid_mask()
-    out["transform"] = T
+    view = {keys.get(k, k): v for k, v in sample.items()}
+    out: dict = {}
+    for key, table_key in keys.items():
+        value = sample.get(key)
+        if value is None:
+            continue
+        for name, new in TARGETS[table_key](T, value, view, **options).items():
+            out[key + name[len(table_key):] if name.startswith(table_key) else name] = new
     return out
 
 

@@ -35,6 +35,7 @@ from ..geometry.camera import Camera
 from ..io.intrinsics import intrinsics_matrix
 from ..io.nyu import NYU_CAM_IN
 from ..policy import RandomCameraRotation, preset as make_preset
+from ..targets import apply_keys
 
 
 #: The toolbox's NYUCrop as (x0, y0, width, height): img[45:472, 43:608].
@@ -44,6 +45,11 @@ NYU_CROP = (43, 45, 565, 427)
 DEPTH_KEYS = ("depth_gt", "gt_depth_map")
 #: Key under which the correct current camera K (3x3 float64) is kept in ``results``.
 K_KEY = "camrot_K"
+#: The dense fields in camrot's targets table (:func:`camrot.targets.apply_keys`): ``img`` is the
+#: image; every key a field list names is updated by that list's rule (a depth key also listed
+#: in ``seg_fields`` stays a depth).
+IMAGE_KEY = "img"
+FIELD_TARGETS = {"depth_fields": "depth", "seg_fields": "segmentation"}
 
 
 def fix_cam_intrinsic(cam_intrinsic: Any) -> np.ndarray:
@@ -171,18 +177,23 @@ def apply_transform(results: dict, T: Any, img_fill: float = 0, depth_fill: floa
     if (img.shape[1], img.shape[0]) != T.src.size:
         raise ValueError(f"results['img'] is {img.shape[1]}x{img.shape[0]} but the transform's source is "
                          f"{T.src.width}x{T.src.height}")
-    results["img"] = T.warp_image(img, fill=img_fill)
-    depth_keys = list(dict.fromkeys(list(results.get("depth_fields", [])) +
-                                    [k for k in DEPTH_KEYS if isinstance(results.get(k), np.ndarray)]))
-    for key in depth_keys:
-        d = results[key]
-        if d.ndim == 3 and d.shape[2] == 1:
-            results[key] = T.warp_depth(d[..., 0], fill=depth_fill)[..., None]
-        else:
-            results[key] = T.warp_depth(d, fill=depth_fill)
+    keys = {IMAGE_KEY: "image"}
+    for key in [*results.get("depth_fields", []), *(k for k in DEPTH_KEYS if isinstance(results.get(k), np.ndarray))]:
+        keys[key] = FIELD_TARGETS["depth_fields"]
     for key in results.get("seg_fields", []):
-        if key not in depth_keys:
-            results[key] = T.warp_segmentation(results[key], fill=255)
+        keys.setdefault(key, FIELD_TARGETS["seg_fields"])
+    dense, single = {}, set()   # single: (H, W, 1) depth maps, warped as (H, W)
+    for key in keys:
+        if results.get(key) is None:
+            raise KeyError(f"results lists {key!r} as a dense field but holds no array under it")
+        d = results[key]
+        if keys[key] == "depth" and d.ndim == 3 and d.shape[2] == 1:
+            d = d[..., 0]
+            single.add(key)
+        dense[key] = d
+    new = apply_keys(T, dense, keys, fill=img_fill, depth_fill=depth_fill, segmentation_fill=255)
+    for key, d in new.items():
+        results[key] = d[..., None] if key in single else d
     _set_camera(results, T.dst.K, results["img"].shape)
     results["camrot_valid_mask"] = T.valid_mask()
     results["camrot_transform"] = T
