@@ -24,7 +24,11 @@ from typing import Any
 import numpy as np
 
 from ..policy import RandomCameraRotation
+from ..targets import apply_keys
 from ..transform import CameraTransform
+
+#: detectron2's dense fields (``AugInput`` names) -> camrot's targets table key.
+DENSE_TARGETS = {"image": "image", "sem_seg": "segmentation"}
 
 try:  # optional dependency
     from detectron2.data import transforms as _d2t  # type: ignore[import-not-found]
@@ -52,10 +56,10 @@ if AVAILABLE:
             return self.camrot.dst.K.copy()
 
         def apply_image(self, img: np.ndarray, interp: Any = None) -> np.ndarray:
-            return self.camrot.warp_image(img)
+            return apply_keys(self.camrot, {"image": img}, DENSE_TARGETS)["image"]
 
         def apply_segmentation(self, segmentation: np.ndarray) -> np.ndarray:
-            return self.camrot.warp_segmentation(segmentation)
+            return apply_keys(self.camrot, {"sem_seg": segmentation}, DENSE_TARGETS)["sem_seg"]
 
         def apply_coords(self, coords: np.ndarray) -> np.ndarray:
             c = np.asarray(coords, dtype=np.float64)

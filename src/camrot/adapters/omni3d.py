@@ -19,6 +19,7 @@ from ..geometry.cuboids import clipped_projection_boxes, cuboid_corners, omni3d_
 from ..geometry.virtual import VIRTUAL_FOCAL, from_virtual_depth, to_virtual_depth
 from ..io.omni3d import UNKNOWN, image_camera, is_unknown
 from ..policy import RandomCameraRotation
+from ..targets import apply_keys
 from ..transform import CameraTransform
 
 BoxBounds = Literal["omni3d", "pixel_centres"]
@@ -29,6 +30,8 @@ XYXY_ABS, XYWH_ABS = 0, 1
 #: Flip matrices of Cube R-CNN's DatasetMapper3D (pose' = _M1 @ pose @ _M2).
 CUBERCNN_M1 = np.diag([1.0, -1.0, -1.0])
 CUBERCNN_M2 = np.diag([-1.0, -1.0, 1.0])
+#: The record's dense fields -> camrot's targets table key (:func:`camrot.targets.apply_keys`).
+DENSE_TARGETS = {"image": "image"}
 
 
 @dataclass
@@ -224,8 +227,8 @@ def transform_record(record: dict, image: np.ndarray | None, T: CameraTransform,
     if "annotations" in record:
         rec["annotations"] = [transform_annotation(a, T, near=near, box_bounds=box_bounds, chirality=chirality,
                                                    whole_image_kept=kept) for a in record["annotations"]]
-    out_img = None if image is None else T.warp_image(image, interpolation=interpolation, fill=fill)
-    return Omni3DSample(rec, out_img, T.valid_mask(), T)
+    dense = apply_keys(T, {"image": image}, DENSE_TARGETS, interpolation=interpolation, fill=fill)
+    return Omni3DSample(rec, dense.get("image"), T.valid_mask(), T)
 
 
 class Omni3DAugment:
