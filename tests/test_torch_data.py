@@ -133,7 +133,7 @@ def test_per_index_is_worker_independent():
 
 
 def test_docs_example_runs(camrot_data, tmp_path, monkeypatch):
-    """The README-ready example in docs/torch_data.md runs as written (data path substituted)."""
+    """The README-ready example in docs/torch_data.md runs as written (it reads camrot.sample_data)."""
     import re
     from pathlib import Path
 
@@ -141,4 +141,5 @@ def test_docs_example_runs(camrot_data, tmp_path, monkeypatch):
     code = re.findall(r"```python\n(.*?)```", text, re.S)[0]
     assert len(code.strip().splitlines()) <= 12
     monkeypatch.chdir(tmp_path)
-    exec(compile(code.replace("../shared/data", str(camrot_data)), "torch_data.md", "exec"), {})
+    assert "../shared" not in code
+    exec(compile(code, "torch_data.md", "exec"), {})
