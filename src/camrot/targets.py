@@ -9,6 +9,9 @@ names, so the same table drives the numpy :class:`camrot.CameraTransform` (one s
 :class:`camrot.torch.BatchedCameraTransform` (a batch: ``image`` (B, C, H, W), ``points``
 (B, N, 3), ...) alike. A backend serves a key by having the rule's method.
 
+Adapters keep their framework's key names with :func:`apply_keys` (a dict framework key -> table
+key); each dense map's fill has its own option (``depth_fill``, ``segmentation_fill``, ...).
+
 Extend with :func:`register_target`, either as a method rule
 (``register_target("flow", method="warp_flow")``) or as a decorator over a handler
 ``fn(T, value, **kwargs) -> {key: new_value, ...}`` that receives the declared siblings and options.
@@ -179,8 +182,9 @@ def apply(T: Any, sample: Mapping[str, Any], **options: Any) -> dict:
     Works for a :class:`camrot.CameraTransform` (one sample) and a
     :class:`camrot.torch.BatchedCameraTransform` (a batch). Returns a new dict with the updated
     keys plus ``valid_mask`` and ``transform``; the input is never mutated. ``options`` go to the
-    rules that declare them: ``interpolation`` and ``fill`` (image), ``free_axis`` and
-    ``chirality`` (cuboids), and those of registered targets.
+    rules that declare them: ``interpolation`` and ``fill`` (image), ``<key>_fill`` (each other
+    dense map but normals, e.g. ``depth_fill``), ``free_axis`` and ``chirality`` (cuboids), and
+    those of registered targets.
     """
     if not isinstance(sample, Mapping):
         raise TypeError(f"sample must be a dict, got {type(sample).__name__}")
