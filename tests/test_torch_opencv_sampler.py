@@ -12,7 +12,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 import camrot.torch as ct  # noqa: E402
-from test_torch_parity import core_transforms, interior, nyu_batch, to_bchw, torch_transform  # noqa: E402
+from test_torch_parity import CV_F32_TOL, core_transforms, interior, nyu_batch, to_bchw, torch_transform  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +68,7 @@ def test_auto_keeps_grid_sample_for_autograd_and_agrees_with_it(nyu):
     with torch.no_grad():
         yo = T.warp_image(x)  # no autograd: OpenCV
     inner = torch.from_numpy(np.stack([interior(v) for v in G.valid_mask().numpy()]))
-    assert (yo - y.detach()).abs().amax(1)[inner].max() < 0.05  # the parity tolerance (255-scale values)
+    assert (yo - y.detach()).abs().amax(1)[inner].max() < CV_F32_TOL  # the parity tolerance (255-scale values)
     assert (T.valid_mask() ^ G.valid_mask()).float().mean() < 1e-4  # ties on the footprint edge only
     with pytest.raises(ValueError, match="sampling='opencv' needs"):
         T.sampling = "opencv"
