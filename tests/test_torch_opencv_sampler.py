@@ -13,6 +13,10 @@ torch = pytest.importorskip("torch")
 
 import camrot.torch as ct  # noqa: E402
 from test_torch_parity import CV_F32_TOL, core_transforms, interior, nyu_batch, to_bchw, torch_transform  # noqa: E402
+from test_torch_parity import DEVICE  # noqa: E402
+
+if DEVICE != "cpu":
+    pytest.skip("the OpenCV sampler samples CPU tensors only", allow_module_level=True)
 
 
 @pytest.fixture(scope="module")
