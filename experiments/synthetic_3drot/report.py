@@ -107,6 +107,4 @@ def summary(runs: list[dict]) -> str:
         if any(r["config"]["task"] == task for r in runs):
             parts += [f"### {task}", "", table(runs, task), "", "Per-seed paired deltas (%):", "",
                       delta_table(runs, task), ""]
-            if task == "box":
-                parts += [delta_table(runs, task, "5GRAV"), ""]
     return "\n".join(parts)
