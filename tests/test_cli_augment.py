@@ -253,7 +253,10 @@ def test_offline_copies_are_rotated_by_default(camrot_data: Path, tmp_path: Path
 def test_ctrl_c_stops_cleanly_and_resumes(camrot_data: Path, tmp_path: Path) -> None:
     """SIGINT to the whole process group (as a terminal's Ctrl-C): rc 130, no traceback, and a rerun
     of the same command completes to the same files as an uninterrupted run."""
-    opts = ["--copies", "6", "--yaw", "6", "--pitch", "4", "--roll", "5", "--p", "1", "--chunk", "1"]
+    # 2 frames x 24 copies: far more work left after the first 2 units than a loaded machine's
+    # scheduling lag can finish before the signal lands (6 copies raced to rc 0 under load)
+    copies = 24
+    opts = ["--copies", str(copies), "--yaw", "6", "--pitch", "4", "--roll", "5", "--p", "1", "--chunk", "1"]
     ref, out = tmp_path / "ref", tmp_path / "int"
     assert _augment(camrot_data / "kitti", ref, *opts, "--workers", "1") == 0
     env = dict(os.environ, PYTHONPATH=str(REPO / "src"))
@@ -270,7 +273,7 @@ def test_ctrl_c_stops_cleanly_and_resumes(camrot_data: Path, tmp_path: Path) -> 
     assert proc.returncode == 130, err
     assert "interrupted" in err and "resume" in err and "Traceback" not in err
     n_done = len(list(done.iterdir()))
-    assert n_done < 12
+    assert n_done < 2 * copies
     assert _augment(camrot_data / "kitti", out, *opts, "--workers", "1") == 0
     assert not list(out.rglob(".*.tmp"))
     assert _tree(out) == _tree(ref)
