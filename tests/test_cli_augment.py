@@ -262,7 +262,10 @@ def test_ctrl_c_stops_cleanly_and_resumes(camrot_data: Path, tmp_path: Path) -> 
     env = dict(os.environ, PYTHONPATH=str(REPO / "src"))
     cmd = [sys.executable, "-m", "camrot", "augment", str(camrot_data / "kitti"), "--out", str(out), "--no-progress",
            *opts, "--workers", "2"]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    # a shell's background job (nohup, `cmd &`) inherits SIGINT ignored, and Python then never raises
+    # KeyboardInterrupt: give the child the default disposition, as a terminal's foreground job has
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     done = out / STATE / "done"
     t0 = time.time()
     while time.time() - t0 < 120 and (not done.exists() or len(list(done.iterdir())) < 2):
