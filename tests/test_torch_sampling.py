@@ -24,7 +24,9 @@ def _transform(nyu: dict, canvas=(700, 500)) -> ct.BatchedCameraTransform:
     y, p, r = (torch.tensor([a[i] for a in nyu["angles"]], dtype=torch.float64) for i in range(3))
     m = torch.tensor([a[3] for a in nyu["angles"]])
     h, w = nyu["images"][0].shape[:2]
-    return ct.rotation(K, (w, h), y, p, r, mirror=m, canvas=canvas)
+    # the grid path: this file tests the grid seam (sampling="auto" would sample CPU maps with OpenCV,
+    # whose 1/32-px bilinear positions on OpenCV 4.x differ from grid_sample by more than 1e-4 px)
+    return ct.rotation(K, (w, h), y, p, r, mirror=m, canvas=canvas, sampling="grid_sample")
 
 
 def test_a_grid_from_source_pixels_warps_like_the_transform(nyu):
