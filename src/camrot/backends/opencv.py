@@ -6,6 +6,7 @@ otherwise sample by wrap-around. float32 stays float32 throughout.
 """
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import cv2
@@ -172,12 +173,20 @@ def _gather_nearest(img: np.ndarray, H: np.ndarray, size: tuple[int, int], fill:
     return out
 
 
+@functools.lru_cache(maxsize=8)
+def _ones(width: int, height: int) -> np.ndarray:
+    """A read-only uint8 image of ones, cached per source size (the footprint warp only reads it)."""
+    a = np.ones((height, width), np.uint8)
+    a.flags.writeable = False
+    return a
+
+
 def footprint_mask(H: np.ndarray, H_inv: np.ndarray, src_size: tuple[int, int],
                    size: tuple[int, int]) -> np.ndarray:
     """Bool (H', W'): destination pixels whose nearest source pixel exists and whose ray is in front."""
-    ones = np.ones((src_size[1], src_size[0]), np.uint8)
-    m = cv2.warpPerspective(ones, np.asarray(H, np.float64), size, flags=cv2.INTER_NEAREST,
-                            borderMode=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+    m = cv2.warpPerspective(_ones(src_size[0], src_size[1]), np.asarray(H, np.float64), size,
+                            flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    m = m.view(bool)  # the warp writes only 0 and 1: a bool view, no copy
     behind = behind_mask(H_inv, *size)
     if behind is not None:
         m &= ~behind
