@@ -439,3 +439,22 @@ def test_stored_lidar_depth_is_warped(sample, turned):
         assert got.shape == fresh.shape
         both = (got > 0) & (fresh > 0)
         assert both.sum() > 1000 and np.mean(np.abs(got[both] - fresh[both]) < 1e-3 * fresh[both]) > 0.98
+
+
+def test_valid_mask_false_gives_the_same_cameras_without_their_masks():
+    """``valid_mask=False`` skips only the masks: every other per-camera output is identical."""
+    import numpy as np
+
+    from camrot.io.nuscenes import load_sample
+    from camrot.rig import RandomRigRotation
+
+    sample = load_sample(Path(__file__).resolve().parent / "data" / "nuscenes_demo")
+    aug = RandomRigRotation(yaw=5, pitch=5, roll=5, p=1.0, seed=0)
+    full, lazy = aug(sample, key=3), aug(sample, key=3, valid_mask=False)
+    assert full["cameras"].keys() == lazy["cameras"].keys()
+    for name, a in full["cameras"].items():
+        b = lazy["cameras"][name]
+        assert "valid_mask" in a and "valid_mask" not in b
+        assert set(a) - {"valid_mask"} == set(b)
+        np.testing.assert_array_equal(a["img"] if "img" in a else a["image"], b["img"] if "img" in b else b["image"])
+        assert b["transform"].valid_mask().shape == a["valid_mask"].shape

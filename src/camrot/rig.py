@@ -38,6 +38,7 @@ from .geometry.rig import (camera_boxes_to_cuboids, camera_velocity, depth_map_f
 from .geometry.rotations import is_rotation, rot_y
 from .geometry.yaw import BoxMode, yaw_only_fit_camera
 from .policy import AngleRange, RandomCameraRotation
+from .targets import TARGETS, apply_keys
 from .targets import apply as apply_targets
 from .transform import CameraTransform, identity, rotation
 
@@ -319,12 +320,13 @@ def _apply_camera(name: str, T: CameraTransform, d: Mapping[str, Any], c: RigCam
         plain = {k: v for k, v in d.items() if k not in _RIG_KEYS and extrinsic_direction(k) is None
                  and k not in _PROJECTIONS and k != "cam2img"}
         try:
-            out = apply_targets(_NoMask(T) if not valid_mask else T, plain, **options)
+            if valid_mask:
+                out = apply_targets(T, plain, **options)
+            else:  # the table's rules without the valid mask (apply = apply_keys + valid_mask + transform)
+                out = {**plain, **apply_keys(T, plain, {k: k for k in plain if k in TARGETS}, **options),
+                       "transform": T}
         except (TypeError, ValueError) as e:
             raise type(e)(f"camera {name!r}: {e}") from None
-        if not valid_mask:
-            out.pop("valid_mask", None)
-            out["transform"] = T
         for k in d:
             if k not in out:
                 out[k] = d[k]
@@ -353,19 +355,6 @@ def _apply_camera(name: str, T: CameraTransform, d: Mapping[str, Any], c: RigCam
         P = projection_matrix(T.dst.K, turn_extrinsic("lidar2cam", T.R, c.extrinsics["lidar2cam"]))
         out["lidar_depth"] = depth_map_from_points(P, points, T.dst.width, T.dst.height)
     return out
-
-
-class _NoMask:
-    """A CameraTransform whose valid_mask() is skipped (targets.apply always asks for it)."""
-
-    def __init__(self, T: CameraTransform) -> None:
-        self._T = T
-
-    def __getattr__(self, k: str) -> Any:
-        return getattr(self._T, k)
-
-    def valid_mask(self) -> None:
-        return None
 
 
 def _check_projection(cam: str, key: str, P: Any) -> np.ndarray:
