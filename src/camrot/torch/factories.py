@@ -31,6 +31,7 @@ _NP = {torch.float32: np.float32, torch.float64: np.float64, torch.bool: np.bool
 
 def _per_sample(name: str, x: Any, B: int, dtype: torch.dtype, device: torch.device, host: bool) -> Any:
     """A (B,) array of ``x`` (scalar or (B,)): numpy if ``host``, else a tensor on ``device``."""
+    t: np.ndarray | torch.Tensor
     if host:
         t = np.asarray(x.detach().numpy() if isinstance(x, torch.Tensor) else x, dtype=_NP[dtype])
         if t.ndim == 0:
@@ -137,31 +138,31 @@ def rotation(K: torch.Tensor, image_size: Sequence[int], yaw: Any = 0.0, pitch: 
         raise ValueError(f"R must be a ({B}, 3, 3) tensor")
     host = on_host(K, *(v for v in (yaw, pitch, roll, R) if isinstance(v, torch.Tensor)))
     xp = np if host else torch
-    K = K.detach().numpy().astype(_NP[dt]) if host else K.to(dt)
-    K = check_intrinsics(K) if validate else K / K[:, 2:3, 2:3]
+    Kx: Any = K.detach().numpy().astype(_NP[dt]) if host else K.to(dt)  # numpy on the host, else a tensor
+    Kx = check_intrinsics(Kx) if validate else Kx / Kx[:, 2:3, 2:3]
     if R is None:
         angles = [_per_sample(n, v, B, dt, dev, host) for n, v in (("yaw", yaw), ("pitch", pitch), ("roll", roll))]
         for n, a in zip(("yaw", "pitch", "roll"), angles):
             if validate and not bool((np.isfinite(a) if host else torch.isfinite(a)).all()):
                 raise ValueError(f"{n} must be finite angles, got {a.tolist()}")
         if host and B == 1:  # the scalar path of camera_rotation: less fixed cost for one sample
-            A = camera_rotation(*(float(a[0]) for a in angles), degrees=degrees)[None]
+            A = camera_rotation(float(angles[0][0]), float(angles[1][0]), float(angles[2][0]), degrees=degrees)[None]
         else:
-            A = camera_rotation(*angles, degrees=degrees)
+            A = camera_rotation(angles[0], angles[1], angles[2], degrees=degrees)
     else:
         A = R.detach().numpy().astype(_NP[dt]) if host else R.to(dtype=dt, device=dev)
         if validate:
             _check_rotations(A)
     if isinstance(canvas, str) and canvas == "same":
-        dst, K_rot = src, K
+        dst, K_rot = src, Kx
     elif isinstance(canvas, str) and canvas == "expand":
-        dst = expand_size(K, A, src, max_canvas, on_overflow)
-        K_rot = centred_intrinsics(K, *dst)
+        dst = expand_size(Kx, A, src, max_canvas, on_overflow)
+        K_rot = centred_intrinsics(Kx, *dst)
     elif isinstance(canvas, str):
         raise ValueError(f"canvas must be 'same', 'expand' or a (width, height) size, got {canvas!r}")
     else:
         dst = size_wh("canvas", canvas)
-        K_rot = centred_intrinsics(K, *dst)
+        K_rot = centred_intrinsics(Kx, *dst)
     if out_size is not None and out_size != dst:
         K_rot, dst = fit_intrinsics(K_rot, dst, out_size), out_size
     m = _per_sample("mirror", mirror, B, torch.bool, dev, host)
@@ -169,8 +170,8 @@ def rotation(K: torch.Tensor, image_size: Sequence[int], yaw: Any = 0.0, pitch: 
     A = xp.where(m[:, None, None], M @ A, A)
     K_dst = xp.where(m[:, None, None], mirrored_intrinsics(K_rot, dst[0], dst[1], "horizontal"), K_rot)
     if host:
-        A, K, K_dst = (torch.from_numpy(np.ascontiguousarray(a, dtype=_NP[dt])) for a in (A, K, K_dst))
-    return BatchedCameraTransform(A, K, K_dst, src, dst, sampling)
+        A, Kx, K_dst = (torch.from_numpy(np.ascontiguousarray(a, dtype=_NP[dt])) for a in (A, Kx, K_dst))
+    return BatchedCameraTransform(A, Kx, K_dst, src, dst, sampling)
 
 
 def identity(K: torch.Tensor, image_size: Sequence[int]) -> BatchedCameraTransform:

@@ -135,10 +135,11 @@ class RandomCameraRotation(nn.Module):
         with T.reusing_buffers():  # big CPU buffers reused across calls, never handed out
             return self.apply(T, batch), T
 
-    def apply(self, T: BatchedCameraTransform, batch: dict) -> dict:
+    # nn.Module.apply(fn) is shadowed on purpose: the public name of the core policies and of kornia modules
+    def apply(self, T: BatchedCameraTransform, batch: dict) -> dict:  # type: ignore[override]
         """Apply a given batched transform to a batch dict with this module's options."""
         return apply(T, batch, interpolation=self.interpolation, fill=self.fill,
-                              free_axis=self.free_axis, chirality=self.chirality)
+                     free_axis=self.free_axis, chirality=self.chirality)
 
     def inverse(self, batch: dict, transform: BatchedCameraTransform | None = None) -> dict:
         """Map predictions made in the augmented cameras back to the original cameras.

@@ -10,7 +10,7 @@ core's (:func:`camrot.geometry.dense.update_depth` with ``w = z_src / z_dst`` of
 """
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any, Sequence, cast
 
 import numpy as np
 import torch
@@ -50,7 +50,9 @@ def device_map(T: ModelTransform, device: Any) -> tuple[torch.Tensor, torch.Tens
     d, ok_d = _device_rays(T.dst, torch.device(device))
     R = torch.as_tensor(np.asarray(T.R, np.float32), device=d.device)
     s = (R.T @ d.reshape(3, -1)).reshape(d.shape)  # R^T d
-    u, v, ok_s = T.src.project_xyz(s[0], s[1], s[2])
+    # project_xyz is array-namespace generic (numpy, or torch for DEVICE_MODELS); its annotation names numpy
+    proj = T.src.project_xyz(s[0], s[1], s[2])  # type: ignore[arg-type]
+    u, v, ok_s = cast("tuple[torch.Tensor, torch.Tensor, torch.Tensor]", proj)
     W, H = T.src.size
     valid = ok_d & ok_s & (u >= -0.5) & (u < W - 0.5) & (v >= -0.5) & (v < H - 0.5)
     sz, dz = s[2], d[2]
@@ -58,6 +60,13 @@ def device_map(T: ModelTransform, device: Any) -> tuple[torch.Tensor, torch.Tens
     w = torch.where(valid & torch.isfinite(w) & (dz.abs() > 1e-12) & (sz.abs() > 1e-12), w, torch.nan)
     uv = torch.stack([torch.where(valid, u, -8.0), torch.where(valid, v, -8.0)], -1)
     return uv, valid, w
+
+
+def _w_of(m: Any) -> np.ndarray:
+    """The w plane of a ModelTransform's ray map (its builder always sets one)."""
+    if m.w is None:
+        raise ValueError("the ray map has no w plane (z_src / z_dst); build it with ModelTransform.map")
+    return np.asarray(m.w)
 
 
 class BatchedModelTransform:
@@ -95,8 +104,8 @@ class BatchedModelTransform:
                 if isinstance(T.src, DEVICE_MODELS):
                     return device_map(T, self.device)
                 m = T.map  # the core's map for the other models
-                return tuple(torch.from_numpy(np.asarray(a)).to(self.device)  # type: ignore[return-value]
-                             for a in (np.stack([m.map_x, m.map_y], -1), m.valid, m.w))
+                return (torch.from_numpy(np.stack([m.map_x, m.map_y], -1)).to(self.device),
+                        torch.from_numpy(np.asarray(m.valid)).to(self.device), torch.from_numpy(_w_of(m)).to(self.device))
             built = [one(T) for T in Ts]
             uv = torch.stack([b[0] for b in built])
             ok = torch.stack([b[1] for b in built])
@@ -105,7 +114,7 @@ class BatchedModelTransform:
             ms = [T.map for T in Ts]
             uv = torch.from_numpy(np.stack([np.stack([m.map_x, m.map_y], -1) for m in ms])).to(self.device)
             ok = torch.from_numpy(np.stack([m.valid for m in ms])).to(self.device)
-            w = torch.from_numpy(np.stack([m.w for m in ms])).to(self.device)[:, None]
+            w = torch.from_numpy(np.stack([_w_of(m) for m in ms])).to(self.device)[:, None]
         self._sampler = GridSampler(pixel_grid(uv, self.src_size, ok), self.src_size, valid=ok)
         self._uv = uv  # (B, H', W', 2) float32 source pixels (the range rule interpolates at them)
         stack = lambda xs: torch.from_numpy(np.stack(xs)).to(self.device)  # noqa: E731
@@ -196,9 +205,14 @@ class BatchedModelTransform:
         outs = [fn(T, *(x[b].detach().cpu().numpy() for x in xs)) for b, T in enumerate(self.transforms)]
         return tuple(torch.from_numpy(np.stack(o)).to(self.device) for o in zip(*outs))
 
+    def _per_sample2(self, fn: Any, *xs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`_per_sample` of a function with two outputs."""
+        a, b = self._per_sample(fn, *xs)
+        return a, b
+
     def apply_pixels(self, uv: torch.Tensor, mask: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Pixels (B, N, 2): each sample's unproject, rotate, project (float64) -> (uv' (B, N, 2), visible (B, N))."""
-        uv2, vis = self._per_sample(lambda T, p: T.apply_pixels(p), uv)
+        uv2, vis = self._per_sample2(lambda T, p: T.apply_pixels(p), uv)
         if mask is not None:
             vis = vis & mask.to(torch.bool)
         return uv2.to(uv.dtype) if uv.is_floating_point() else uv2, vis
@@ -206,4 +220,4 @@ class BatchedModelTransform:
     def boxes2d_from_cuboids(self, R_obj: torch.Tensor, center: torch.Tensor, size: torch.Tensor,
                              near: float = 0.05, clip: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
         """2D boxes (B, N, 4) of destination-frame cuboids, from densely sampled edges (the core's rule)."""
-        return self._per_sample(lambda T, r, c, s: T.boxes2d_from_cuboids(r, c, s, near, clip), R_obj, center, size)
+        return self._per_sample2(lambda T, r, c, s: T.boxes2d_from_cuboids(r, c, s, near, clip), R_obj, center, size)

@@ -26,7 +26,7 @@ import torch.nn.functional as F
 from .._xp import like
 from ..geometry.dense import plane_map, plane_parts
 from ..geometry.homography import w_plane
-from ..geometry.sampling import check_interpolation
+from ..geometry.sampling import Interpolation, check_interpolation
 from ._workspace import scratch
 
 FAR = 1e4  # normalised grid coordinate far outside [-1, 1] (zero padding for every interpolation)
@@ -358,7 +358,7 @@ class OpenCVSampler:
             self._valid = torch.from_numpy(v[0][None] if len(v) == 1 else np.stack(v))
         return self._valid
 
-    def _warp(self, x: torch.Tensor, interpolation: str, fill: Any) -> torch.Tensor:
+    def _warp(self, x: torch.Tensor, interpolation: Interpolation, fill: Any) -> torch.Tensor:
         """(B, C, H, W) -> (B, C, H', W') of x's dtype: the core's ``warp`` of every channel, OpenCV
         running at most ``torch.get_num_threads()`` threads (:func:`torch_threads_for_cv2`)."""
         from ..backends.opencv import interpolation_flag
@@ -374,7 +374,7 @@ class OpenCVSampler:
         return out
 
     def _warp_into(self, x: torch.Tensor, xn: np.ndarray, on: np.ndarray, out: torch.Tensor, flag: int,
-                   direct: bool, border: tuple, interpolation: str, fill: Any) -> None:
+                   direct: bool, border: tuple, interpolation: Interpolation, fill: Any) -> None:
         import cv2
 
         from ..backends.opencv import warp
@@ -393,7 +393,7 @@ class OpenCVSampler:
             if behind is not None and direct:
                 on[b][:, behind] = fill
 
-    def sample(self, x: torch.Tensor, mode: str) -> torch.Tensor:
+    def sample(self, x: torch.Tensor, mode: Interpolation) -> torch.Tensor:
         """Sample of a numeric map in float32 (float64 stays float64), fill 0."""
         return self._warp(x if x.dtype in (torch.float32, torch.float64) else x.float(), mode, 0)
 
@@ -406,15 +406,16 @@ class OpenCVSampler:
 
     def image(self, x: torch.Tensor, interpolation: str = "bilinear", fill: float = 0) -> torch.Tensor:
         """Images (B, C, H, W) as :meth:`GridSampler.image` (OpenCV rounds and saturates integers itself)."""
-        if check_interpolation(interpolation) == "nearest":
+        mode = check_interpolation(interpolation)
+        if mode == "nearest":
             return self.nearest(x, fill)
         fill = storable_fill(x.dtype, fill)
-        if not opencv_supports(x, interpolation):
-            raise TypeError(f"the OpenCV sampler's {interpolation} interpolation needs uint8, uint16 or float "
+        if not opencv_supports(x, mode):
+            raise TypeError(f"the OpenCV sampler's {mode} interpolation needs uint8, uint16 or float "
                             f"images, got {x.dtype} (use sampling='grid_sample')")
         if x.dtype in _CV_VIA_FLOAT32:
-            return self._warp(x.float(), interpolation, fill).to(x.dtype)
-        return self._warp(x, interpolation, fill)
+            return self._warp(x.float(), mode, fill).to(x.dtype)
+        return self._warp(x, mode, fill)
 
     def valued(self, x: torch.Tensor, update: Callable, fill: float = 0) -> torch.Tensor:
         """A (B, 1, H, W) value map as the core's ``_valued``: nearest (integers in float32), then
