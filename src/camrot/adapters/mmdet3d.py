@@ -18,17 +18,19 @@ from typing import Any, Literal
 import numpy as np
 
 from ..geometry.camera import Camera, fliplr_matrix, resize_matrix
-from ..geometry.canvas import DEFAULT_MAX_CANVAS
+from ..geometry.canvas import DEFAULT_MAX_CANVAS, CanvasPolicy, Overflow
 from ..geometry.cuboids import cuboid_corners
 from ..geometry.homography import apply_homography
 from ..geometry.mirrors import FREE_AXIS
 from ..geometry.regions import clip_convex_polygon, convex_hull, hull_boxes_in_region, points_in_cuboids
 from ..geometry.rigid import motion_in_frame
 from ..geometry.rigid import rigid as _rigid
+from ..geometry.sampling import Interpolation
 from ..geometry.yaw import CAMERA_TO_CANONICAL, BoxMode, yaw_only_fit
 from ..geometry.yaw import R_can as _R_can
 from ..policy import RandomCameraRotation
 from ..transform import CameraTransform
+from ._flow import flow_matrix
 
 try:  # the adapter is importable without mmdet3d only to give a clear error
     import torch
@@ -43,6 +45,7 @@ except ImportError as _e:  # pragma: no cover - exercised only without mmdet3d
 
 Mode = Literal["rig", "camera-only"]
 Bbox2dClip = Literal["footprint", "canvas"]
+Bbox2d = Literal["cuboid", "corners"]
 
 __all__ = ["CameraRotation3D", "CameraMirror3D", "ObjectRangeFilter3D", "CameraView", "Boxes3DUpdate", "META_KEYS", "RECORD_KEY",
            "image_region", "lidar_box_point_counts",
@@ -122,35 +125,6 @@ def _check_angle(name: str, value: Any) -> None:
 
 
 # -- 3D flow and 2D meta: what ran before this transform ------------------------------------------
-
-def flow_matrix(results: dict) -> np.ndarray:
-    """The 3D augmentation recorded so far, as a (4,4) matrix ``G`` (current = G @ original), LiDAR frame.
-
-    Mirrors ``mmdet3d.models.layers.fusion_layers.apply_3d_transformation`` (forward), which reads
-    ``pcd_rotation`` (row-vector convention: ``X @ pcd_rotation``), ``pcd_scale_factor``,
-    ``pcd_trans``, ``pcd_horizontal_flip`` (y -> -y) / ``pcd_vertical_flip`` (x -> -x) in the order
-    of ``transformation_3d_flow``.
-    """
-    G = np.eye(4)
-    for op in results.get("transformation_3d_flow", []) or []:
-        M = np.eye(4)
-        if op == "R":
-            M[:3, :3] = _np(results.get("pcd_rotation", np.eye(3))).T
-        elif op == "S":
-            M[:3, :3] *= float(results.get("pcd_scale_factor", 1.0))
-        elif op == "T":
-            M[:3, 3] = _np(results.get("pcd_trans", np.zeros(3)))
-        elif op == "HF":
-            if results.get("pcd_horizontal_flip", False):
-                M[1, 1] = -1.0
-        elif op == "VF":
-            if results.get("pcd_vertical_flip", False):
-                M[0, 0] = -1.0
-        else:
-            raise ValueError(f"unknown op {op!r} in transformation_3d_flow")
-        G = M @ G
-    return G
-
 
 def _scale(results: dict) -> tuple[float, float] | None:
     sf = results.get("scale_factor")
@@ -442,7 +416,7 @@ def update_calibration(results: dict, view: CameraView, T: CameraTransform, turn
     return P_new
 
 
-def update_image(results: dict, T: CameraTransform, interpolation: str = "bilinear", fill: Any = 0) -> None:
+def update_image(results: dict, T: CameraTransform, interpolation: Interpolation = "bilinear", fill: Any = 0) -> None:
     """Step 'image': warp ``img``; every shape key follows, in mmdet's meaning (all (H, W)).
 
     ``img_shape`` and ``pad_shape`` (when present) become the new size. The new image is a new
@@ -576,7 +550,7 @@ def _box_polygons_in_region(b: np.ndarray, region: np.ndarray, T: CameraTransfor
 
 
 def update_boxes2d(results: dict, T: CameraTransform, boxes3d: Boxes3DUpdate, P_img: np.ndarray,
-                   bbox2d: str = "cuboid", clip: Bbox2dClip = "footprint") -> None:
+                   bbox2d: Bbox2d = "cuboid", clip: Bbox2dClip = "footprint") -> None:
     """Step '2D boxes': ``gt_bboxes``, ``centers_2d``, ``depths``.
 
     ``bbox2d='cuboid'`` recomputes a 2D box from its 3D box: the bounds of (the convex hull of the
@@ -601,7 +575,7 @@ def update_boxes2d(results: dict, T: CameraTransform, boxes3d: Boxes3DUpdate, P_
         else:
             results["gt_bboxes"] = nb.astype(gt2d.dtype if isinstance(gt2d, np.ndarray) else np.float32)
     boxes = results.get("gt_bboxes_3d")
-    if cub is not None and ("centers_2d" in results or "depths" in results):
+    if cub is not None and boxes is not None and ("centers_2d" in results or "depths" in results):
         gc = _np(boxes.gravity_center)
         p = np.concatenate([gc, np.ones((len(gc), 1))], 1) @ P_img[:3].T
         if "centers_2d" in results:
@@ -692,8 +666,8 @@ class CameraRotation3D(BaseTransform):
 
     def __init__(self, yaw: Any = 3.0, pitch: Any = 3.0, roll: Any = 0.0, prob: float = 0.3,
                  mirror: float = 0.0, mode: Mode = "rig", box_mode: BoxMode = "keep_yaw",
-                 error_tol: float = 1e-6, canvas: str = "expand", max_canvas: float = DEFAULT_MAX_CANVAS,
-                 on_overflow: str = "error", bbox2d: str = "cuboid", interpolation: str = "bilinear",
+                 error_tol: float = 1e-6, canvas: CanvasPolicy = "expand", max_canvas: float = DEFAULT_MAX_CANVAS,
+                 on_overflow: Overflow = "error", bbox2d: Bbox2d = "cuboid", interpolation: Interpolation = "bilinear",
                  fill: Any = 0, seed: int | None = None, output_size: Any = None,
                  bbox2d_clip: Bbox2dClip = "footprint", box_points: bool = False) -> None:
         for name, value in (("yaw", yaw), ("pitch", pitch), ("roll", roll)):
@@ -777,7 +751,7 @@ class CameraMirror3D(CameraRotation3D):
     ``gt_bboxes`` follow. Appends its own record to ``results['camrot']`` (``mirrored``).
     """
 
-    def __init__(self, prob: float = 0.5, mode: Mode = "rig", bbox2d: str = "cuboid",
+    def __init__(self, prob: float = 0.5, mode: Mode = "rig", bbox2d: Bbox2d = "cuboid",
                  seed: int | None = None) -> None:
         super().__init__(yaw=0.0, pitch=0.0, roll=0.0, prob=0.0, mirror=prob, mode=mode,
                          box_mode="keep_yaw", canvas="same", bbox2d=bbox2d, seed=seed)

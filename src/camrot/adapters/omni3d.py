@@ -17,11 +17,12 @@ import numpy as np
 from ..geometry.boxes import box_truncation
 from ..geometry.checks import real_array, real_number, whole_number
 from ..geometry.cuboids import clipped_projection_boxes, cuboid_corners, omni3d_extent
+from ..geometry.sampling import Interpolation
 from ..geometry.virtual import VIRTUAL_FOCAL, from_virtual_depth, to_virtual_depth
 from ..io.omni3d import UNKNOWN, annotation_field, image_camera, is_unknown
 from ..policy import RandomCameraRotation
 from ..targets import apply_keys
-from ..transform import CameraTransform
+from ..transform import CameraTransform, Chirality
 
 BoxBounds = Literal["omni3d", "pixel_centres"]
 #: Omni3D's free object axis (z = width): the axis a chirality-safe mirror negates.
@@ -39,7 +40,7 @@ DENSE_TARGETS = {"image": "image"}
 class Omni3DSample:
     """Result of :func:`transform_record`: the new record, image, valid mask and the transform used."""
     record: dict
-    image: np.ndarray
+    image: np.ndarray | None
     valid_mask: np.ndarray
     transform: CameraTransform
 
@@ -139,7 +140,7 @@ def _whole_image_kept(T: CameraTransform) -> bool:
 
 
 def transform_annotation(anno: dict, T: CameraTransform, *, near: float = 0.05,
-                         box_bounds: BoxBounds = "omni3d", chirality: str = "safe",
+                         box_bounds: BoxBounds = "omni3d", chirality: Chirality = "safe",
                          whole_image_kept: bool | None = None) -> dict:
     """One Omni3D object under ``T`` (see the module docstring for every field's rule)."""
     if not isinstance(anno, dict):
@@ -153,12 +154,12 @@ def transform_annotation(anno: dict, T: CameraTransform, *, near: float = 0.05,
     if whole_image_kept is None:
         whole_image_kept = _whole_image_kept(T)
     # valid3D only flags reliability (it passes through); any known box moves with the camera
-    has3d = all(f3[k] is not None for k in ("R_cam", "center_cam", "dimensions"))
+    R_cam, center_cam, dims = f3["R_cam"], f3["center_cam"], f3["dimensions"]
     in_canvas: bool | None = None
-    if has3d:
-        R0 = f3["R_cam"][None]
-        c0 = f3["center_cam"][None]
-        ext0 = omni3d_extent(f3["dimensions"][None])
+    if R_cam is not None and center_cam is not None and dims is not None:
+        R0 = R_cam[None]
+        c0 = center_cam[None]
+        ext0 = omni3d_extent(dims[None])
         R1, c1, ext1 = T.apply_cuboids(R0, c0, ext0, free_axis=OMNI3D_FREE_AXIS, chirality=chirality)
         corners = cuboid_corners(R1, c1, ext1)
         a["R_cam"] = _list(R1[0])
@@ -227,8 +228,8 @@ def transform_annotation(anno: dict, T: CameraTransform, *, near: float = 0.05,
 
 
 def transform_record(record: dict, image: np.ndarray | None, T: CameraTransform, *, near: float = 0.05,
-                     box_bounds: BoxBounds = "omni3d", chirality: str = "safe",
-                     interpolation: str = "bilinear", fill: Any = 0) -> Omni3DSample:
+                     box_bounds: BoxBounds = "omni3d", chirality: Chirality = "safe",
+                     interpolation: Interpolation = "bilinear", fill: Any = 0) -> Omni3DSample:
     """Apply ``T`` (whose ``src`` is the record's camera) to a record and its image.
 
     Args:

@@ -252,6 +252,7 @@ def omni3d_unit(ctx: Context, index: int, key: str, copy: int) -> dict:
     params = aug.sample_params(aug.rng_for(unit_key(index, copy)))
     T = aug.build(image_camera(rec), params)
     res = transform_record(rec, img, T, chirality=aug.chirality)
+    assert res.image is not None   # an image went in
     new = res.record
     p = PurePosixPath(str(rec["file_path"]).replace("\\", "/"))
     stem = stem_of("omni3d", key, copy)

@@ -133,10 +133,10 @@ def sample_bilinear(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
     n, cols = len(uv), 1024   # OpenCV maps must stay under 32767 on each side
     m = np.full((-(-n // cols) * cols, 2), -1e6, np.float32)
     m[:n] = np.nan_to_num(np.asarray(uv, dtype=np.float32), nan=-1e6)
-    m = m.reshape(-1, cols, 2)
+    grid = m.reshape(-1, cols, 2)
     src = np.ascontiguousarray(img, dtype=np.float32)
     chans = [src] if src.ndim == 2 else [src[..., c] for c in range(src.shape[2])]
-    out = [cv2.remap(np.ascontiguousarray(c), np.ascontiguousarray(m[..., 0]), np.ascontiguousarray(m[..., 1]),
+    out = [cv2.remap(np.ascontiguousarray(c), np.ascontiguousarray(grid[..., 0]), np.ascontiguousarray(grid[..., 1]),
                      cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0).reshape(-1)[:n] for c in chans]
     return np.stack(out, 1)
 
@@ -272,11 +272,14 @@ def point_errors(vr: View, vo: View, raw: State, out: State, rimg: np.ndarray | 
     """Per point seen by camera ``vo`` in both states: ``uv`` (final pixel), ``uv_raw``, ``colour`` (abs colour
     difference, channel mean), and with a ramp image ``displacement`` (px), ``source`` (the ramp's raw pixel)
     and ``floor`` (colour difference at the true source). Points pair by tag (``point_ids``) or by row."""
-    ids_r = raw.point_ids if raw.point_ids is not None else np.arange(len(raw.points))
-    ids_o = out.point_ids if out.point_ids is not None else np.arange(len(out.points))
+    X_r, X_o = raw.points, out.points
+    if X_r is None or X_o is None:
+        raise ValueError(f"point_errors needs points in both states (raw: {X_r is not None}, out: {X_o is not None})")
+    ids_r = raw.point_ids if raw.point_ids is not None else np.arange(len(X_r))
+    ids_o = out.point_ids if out.point_ids is not None else np.arange(len(X_o))
     ir, io = _pair(ids_r, ids_o)
-    uv_r, z_r = project(vr.P, raw.points[ir])
-    uv_o, z_o = project(vo.P, out.points[io])
+    uv_r, z_r = project(vr.P, X_r[ir])
+    uv_o, z_o = project(vo.P, X_o[io])
     ok = _inside(uv_r, z_r, vr.image.shape) & _inside(uv_o, z_o, vo.image.shape)
     src = None
     if rimg is not None:
@@ -307,6 +310,8 @@ def _points(res: CameraResult, vr: View, vo: View, raw: State, out: State, rimg:
 
 def _labels(res: CameraResult, vr: View, vo: View, rimg: np.ndarray | None) -> None:
     lr, lo = vr.labels, vo.labels
+    if lr is None or lo is None:
+        return
     pairs = box_pairs(lr, lo, vr.P, vo.P)
     if not pairs:
         return
@@ -382,6 +387,7 @@ def lost_objects(raw: State, out: State, min_points: int = 5) -> list[dict]:
     ids_r = raw.point_ids if raw.point_ids is not None else np.arange(len(raw.points))
     ids_o = out.point_ids if out.point_ids is not None else np.arange(len(out.points))
     inside_r = points_in_cuboids(raw.points, raw.boxes.R, raw.boxes.centre, raw.boxes.size)
+    boxed_o: np.ndarray
     if out.boxes is not None and len(out.boxes.centre):
         boxed_o = points_in_cuboids(out.points, out.boxes.R, out.boxes.centre, out.boxes.size, margin=0.05).any(1)
     else:

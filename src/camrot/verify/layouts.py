@@ -42,6 +42,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..adapters._flow import Coord, flow_matrix
 from ..geometry.camera import fliplr_matrix, resize_matrix
 from ..geometry.cuboids import omni3d_size
 from ..geometry.rig import lidar_boxes_to_cuboids, projection_matrix, quaternion_to_matrix
@@ -115,31 +116,6 @@ def _points(results: dict, tag_column: int | None) -> tuple[np.ndarray | None, n
 
 
 # -- mmdet3d 1.x ----------------------------------------------------------------------------------
-
-def flow_matrix(results: dict, coord: str = "LIDAR") -> np.ndarray:
-    """The recorded 3D augmentation as (4,4) ``G`` (current = G @ calibration frame), as mmdet3d's
-    ``apply_3d_transformation`` reads it (``pcd_rotation`` row-vector convention). Horizontal flip:
-    y -> -y for LiDAR / depth points, x -> -x for camera-frame data (mono3D)."""
-    G = np.eye(4)
-    for op in results.get("transformation_3d_flow", []) or []:
-        M = np.eye(4)
-        if op == "R":
-            M[:3, :3] = _np(results.get("pcd_rotation", np.eye(3))).T
-        elif op == "S":
-            M[:3, :3] *= float(results.get("pcd_scale_factor", 1.0))
-        elif op == "T":
-            M[:3, 3] = _np(results.get("pcd_trans", np.zeros(3)))
-        elif op == "HF":
-            if results.get("pcd_horizontal_flip", False):
-                M[(0, 0) if coord == "CAMERA" else (1, 1)] = -1.0
-        elif op == "VF":
-            if results.get("pcd_vertical_flip", False):
-                M[(2, 2) if coord == "CAMERA" else (0, 0)] = -1.0
-        else:
-            raise ValueError(f"unknown op {op!r} in transformation_3d_flow")
-        G = M @ G
-    return G
-
 
 def mmdet3d_pixel_map(results: dict) -> np.ndarray:
     """(3,3) exact pixel map of the 2D ops PointFusion applies after ``lidar2img``: resize about pixel
@@ -222,7 +198,10 @@ def state_mmdet3d(results: dict, tag_column: int | None = None) -> State:
     X, ids = _points(results, tag_column)
     lidar = X is not None   # mono3D (no points): cam2img describes the image and the boxes' frame
     boxes = results.get("gt_bboxes_3d")
-    coord = "CAMERA" if boxes is not None and type(boxes).__name__.startswith("Camera") and X is None else "LIDAR"
+    # the flips of the recorded 3D flow act on the points' (else the boxes') own axes, as mmdet3d's do
+    depth = any(type(v).__name__.startswith("Depth") for v in (results.get("points"), boxes))
+    coord: Coord = (
+        "CAMERA" if X is None and type(boxes).__name__.startswith("Camera") else "DEPTH" if depth else "LIDAR")
     G = flow_matrix(results, coord)
     names = list(results["images"]) if isinstance(results.get("images"), dict) and multi else [
         f"cam{i}" for i in range(n)] if multi else ["img"]
