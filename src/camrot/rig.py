@@ -1,15 +1,18 @@
 """Multi-camera rigs (nuScenes-style BEV): 3DRot per camera, every extrinsic and per-camera label exact.
 
-A rig is a set of named cameras, each a :class:`Camera` plus its extrinsics. A
-:class:`RigTransform` holds one :class:`CameraTransform` (a rotation about that camera's
-optical centre) per camera; :class:`RandomRigRotation` draws them, per camera or one draw for
+A rig is a set of named cameras, each a :class:`Camera` (pinhole) or any camera model of
+:mod:`camrot.geometry.models` (fisheyes: WoodScape's ``radial_poly``, Kannala-Brandt, ...) plus its
+extrinsics. A :class:`RigTransform` holds one transform (a rotation about that camera's optical
+centre: a :class:`CameraTransform` for a :class:`Camera`, a
+:class:`~camrot.model_transform.ModelTransform` for a camera model) per camera; :class:`RandomRigRotation` draws them, per camera or one draw for
 all. A camera's rotation is the *camera-only* mode of docs/mmdet3d.md applied to that camera
 alone: its image, intrinsics and extrinsics change; LiDAR points, LiDAR-frame boxes,
 ``lidar2ego``, ``ego2global`` and every other camera do not. See docs/multiview.md.
 
 The framework-neutral rig sample::
 
-    {"cameras": {name: {"image": (H, W[, C]), "K": (3, 3), "lidar2cam": (4, 4), "cam2ego": (4, 4),
+    {"cameras": {name: {"image": (H, W[, C]), "K": (3, 3) or "camera_model": CameraModel,
+                        "lidar2cam": (4, 4), "cam2ego": (4, 4),
                         ... any '<frame>2cam' / 'cam2<frame>' extrinsic, "lidar2img", "depth",
                         "instances": {"bbox_3d": (n, 7), "bbox": (n, 4), "center_2d": (n, 2),
                                       "depth": (n,), "lidar_index": (n,), other per-object arrays}}},
@@ -34,26 +37,37 @@ from .geometry.canvas import DEFAULT_MAX_CANVAS, CanvasPolicy, Overflow, check_o
 from .geometry.checks import flag
 from .geometry.cuboids import clip_boxes, clipped_projection_boxes, cuboid_corners
 from .geometry.dense import update_depth, update_points
-from .geometry.homography import apply_homography
+from .geometry.homography import apply_homography, homography
+from .geometry.models import CameraModel
 from .geometry.regions import points_in_cuboids
-from .geometry.rig import (camera_boxes_to_cuboids, camera_velocity, depth_map_from_points, extrinsic_direction,
-                           intrinsics4, is_rigid, lidar_boxes_to_cuboids, lidar_velocity_to_camera,
-                           projection_matrix, rigid_error, transform_cuboids, transform_points, turn_extrinsic,
-                           turn_projection)
+from .geometry.rig import (camera_boxes_to_cuboids, camera_velocity, depth_map_from_model, depth_map_from_points,
+                           extrinsic_direction, intrinsics4, is_rigid, lidar_boxes_to_cuboids,
+                           lidar_velocity_to_camera, projection_matrix, rigid_error, transform_cuboids,
+                           transform_points, turn_extrinsic, turn_projection)
 from .geometry.rotations import is_rotation, rot_y
 from .geometry.yaw import BoxMode, yaw_only_fit_camera
 from .io._readers import MissingKeyError
+from .model_transform import ModelTransform
 from .policy import AngleRange, RandomCameraRotation
 from .targets import TARGETS, apply_keys
 from .targets import apply as apply_targets
 from .transform import CameraTransform, identity, rotation
 
 __all__ = ["RigCamera", "Rig", "RigTransform", "RandomRigRotation", "rig_rotation", "camera_labels",
-           "moved_pixel_depth", "LABEL_RULE", "MATCH_TOL"]
+           "moved_pixel_depth", "LABEL_RULE", "MODEL_LABEL_RULE", "MATCH_TOL", "AnyCamera", "AnyTransform"]
+
+#: A rig camera: a pinhole :class:`Camera` or any camera model of :mod:`camrot.geometry.models`.
+AnyCamera = Camera | CameraModel
+#: A rig camera's transform: :class:`CameraTransform` for a Camera, ModelTransform for a camera model.
+AnyTransform = CameraTransform | ModelTransform
 
 #: The one rule for objects leaving or entering a camera's view (docs/multiview.md).
 LABEL_RULE = ("an object is labelled in a camera iff its centre is in front of that camera (depth > 0) and the "
               "tight 2D box of its cuboid (edges clipped at z = 0.05 m) overlaps the canvas with positive area")
+#: The same rule for a camera model (the pinhole rule is its case of a 90 deg half field of view).
+MODEL_LABEL_RULE = ("an object is labelled in a camera-model camera iff its centre's ray is inside the model's field "
+                    "of view and the 2D box of the part of its cuboid inside the field of view "
+                    "(ModelTransform.boxes2d_from_cuboids) overlaps the canvas with positive area")
 #: Tolerance [m] for matching a camera's instances to the sample's LiDAR boxes by centre.
 MATCH_TOL = 1e-2
 _PROJECTIONS = ("lidar2img", "lidar2image")
@@ -108,21 +122,25 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class RigCamera:
-    """One camera of a rig: a name, a :class:`Camera` and its extrinsics.
+    """One camera of a rig: a name, a :class:`Camera` or a camera model, and its extrinsics.
 
+    ``camera``: a pinhole :class:`Camera`, or any :class:`~camrot.geometry.models.CameraModel`
+    (a fisheye: :class:`~camrot.geometry.models.RadialPoly` from
+    :func:`camrot.io.woodscape.read_calibration`, :class:`~camrot.geometry.models.KannalaBrandt`, ...).
     ``extrinsics`` maps names of the form ``<frame>2cam`` (into the camera frame, e.g.
     ``lidar2cam``) or ``cam2<frame>`` (out of it, e.g. ``cam2ego``) to rigid (4, 4) matrices.
     """
 
     name: str
-    camera: Camera
+    camera: AnyCamera
     extrinsics: Mapping[str, np.ndarray]
 
-    def __init__(self, name: str, camera: Camera, extrinsics: Mapping[str, Any] | None = None) -> None:
+    def __init__(self, name: str, camera: AnyCamera, extrinsics: Mapping[str, Any] | None = None) -> None:
         if not isinstance(name, str):
             raise TypeError(f"name must be a str (the camera's name), got {type(name).__name__} {name!r}")
-        if not isinstance(camera, Camera):
-            raise TypeError(f"camera {name!r}: camera must be a camrot.Camera, got {type(camera).__name__}")
+        if not isinstance(camera, (Camera, CameraModel)):
+            raise TypeError(f"camera {name!r}: camera must be a camrot.Camera or a camera model of "
+                            f"camrot.geometry.models, got {type(camera).__name__}")
         if extrinsics is not None and not isinstance(extrinsics, Mapping):
             raise TypeError(f"camera {name!r}: extrinsics must be a dict of name -> (4, 4) matrix, got "
                             f"{type(extrinsics).__name__}")
@@ -136,7 +154,7 @@ class RigCamera:
         object.__setattr__(self, "extrinsics", ext)
 
     @classmethod
-    def _trusted(cls, name: str, camera: Camera, extrinsics: dict[str, np.ndarray]) -> "RigCamera":
+    def _trusted(cls, name: str, camera: AnyCamera, extrinsics: dict[str, np.ndarray]) -> "RigCamera":
         """Without checks: for extrinsics that are already validated (or turned from validated ones)."""
         self = object.__new__(cls)
         for k, v in (("name", name), ("camera", camera), ("extrinsics", extrinsics)):
@@ -144,8 +162,14 @@ class RigCamera:
         return self
 
     @property
+    def is_model(self) -> bool:
+        """True if the camera is a camera model (turned by a ModelTransform), False for a :class:`Camera`."""
+        return isinstance(self.camera, CameraModel)
+
+    @property
     def lidar2img(self) -> np.ndarray:
-        """(4, 4) ``K4 @ lidar2cam``."""
+        """(4, 4) ``K4 @ lidar2cam``; for a camera model K is its affine part (the matrix applied after the
+        model's distortion), as fisheye forks of the BEV layouts store it: not a projection of that camera."""
         if "lidar2cam" not in self.extrinsics:
             raise KeyError(f"camera {self.name!r} has no 'lidar2cam'")
         return projection_matrix(self.camera.K, self.extrinsics["lidar2cam"])
@@ -201,21 +225,27 @@ class Rig:
                 raise TypeError(f"camera {name!r}: sample['cameras'][{name!r}] must be a dict, got {type(d).__name__}")
             if "image" not in d or d["image"] is None:
                 raise ValueError(f"camera {name!r}: missing key 'image'")
-            if "K" not in d:
-                raise ValueError(f"camera {name!r}: missing key 'K'")
+            model = d.get("camera_model")
+            if model is None and "K" not in d:
+                raise ValueError(f"camera {name!r}: missing key 'K' (or 'camera_model')")
             img = d["image"]
             if not isinstance(img, np.ndarray) or img.ndim not in (2, 3):
                 raise TypeError(f"camera {name!r}: 'image' must be a numpy array (H, W[, C])")
             ext = {k: v for k, v in d.items() if extrinsic_direction(k) is not None}
             old = like._by_name.get(name) if like is not None else None
-            if old is not None and _same_camera(old, d["K"], img) and set(ext) == set(old.extrinsics) and all(
+            if old is not None and (_same_model(old, model, d.get("K"), img) if model is not None else
+                                    _same_camera(old, d["K"], img)) and set(ext) == set(old.extrinsics) and all(
                     _equal(ext[k], old.extrinsics[k]) for k in ext):
                 out.append(old)
                 continue
-            try:
-                cam = Camera(np.asarray(d["K"], dtype=np.float64)[:3, :3], img.shape[1], img.shape[0])
-            except (TypeError, ValueError) as e:
-                raise ValueError(f"camera {name!r}: key 'K': {e}") from None
+            cam: AnyCamera
+            if model is not None:
+                cam = _sample_model(name, model, d.get("K"), img)
+            else:
+                try:
+                    cam = Camera(np.asarray(d["K"], dtype=np.float64)[:3, :3], img.shape[1], img.shape[0])
+                except (TypeError, ValueError) as e:
+                    raise ValueError(f"camera {name!r}: key 'K': {e}") from None
             out.append(RigCamera(name, cam, ext))
         return cls(out)
 
@@ -247,8 +277,52 @@ def _equal(a: Any, b: np.ndarray) -> bool:
 
 def _same_camera(c: RigCamera, K: Any, img: np.ndarray) -> bool:
     K = np.asarray(K)
-    return (img.shape[1], img.shape[0]) == c.camera.size and K.shape[-2:] == (3, 3) and bool(
-        np.array_equal(K, c.camera.K))
+    return (not c.is_model and (img.shape[1], img.shape[0]) == c.camera.size and K.shape[-2:] == (3, 3)
+            and bool(np.array_equal(K, c.camera.K)))
+
+
+def _same_model(c: RigCamera, model: Any, K: Any, img: np.ndarray) -> bool:
+    return (c.is_model and (model is c.camera or model == c.camera) and (img.shape[1], img.shape[0]) == c.camera.size
+            and (K is None or bool(np.array_equal(np.asarray(K)[..., :3, :3], c.camera.K))))
+
+
+def _sample_model(name: str, model: Any, K: Any, img: np.ndarray) -> CameraModel:
+    """A camera dict's ``camera_model``, checked against its image and (when present) its ``K``."""
+    if not isinstance(model, CameraModel):
+        raise TypeError(f"camera {name!r}: key 'camera_model' must be a camera model of camrot.geometry.models, "
+                        f"got {type(model).__name__}")
+    if (img.shape[1], img.shape[0]) != model.size:
+        raise ValueError(f"camera {name!r}: 'image' of shape {img.shape} does not match the camera model's "
+                         f"{model.width}x{model.height}")
+    if K is not None:
+        Ka = np.asarray(K, dtype=np.float64)
+        if Ka.shape[-2:] != (3, 3) or not np.allclose(Ka[:3, :3], model.K, rtol=0, atol=1e-9):
+            raise ValueError(f"camera {name!r}: key 'K' is not the camera model's affine part {model.K.tolist()}; "
+                             "pass one or the other")
+    return model
+
+
+def _same_src(T: Any, cam: AnyCamera) -> bool:
+    """Is ``cam`` the transform's source camera (a Camera to 1e-9, a camera model exactly)?"""
+    if T.src is cam:
+        return True
+    if isinstance(cam, CameraModel):
+        return isinstance(T.src, CameraModel) and T.src == cam
+    return isinstance(T.src, Camera) and T.src.isclose(cam, 1e-9)
+
+
+def _model_identity(model: CameraModel, size: tuple[int, int] | None = None,
+                    max_canvas: float = DEFAULT_MAX_CANVAS) -> ModelTransform:
+    """A camera model's identity, or with ``size`` its resize-and-pad into exactly that (W, H)."""
+    if size is None:
+        return ModelTransform(np.eye(3), model, model)
+    return rotation(model, R=np.eye(3), canvas="same", max_canvas=max_canvas, output_size=size)
+
+
+def _is_identity(T: AnyTransform) -> bool:
+    if isinstance(T.dst, CameraModel):
+        return (T.dst is T.src or T.dst == T.src) and float(np.abs(T.R - np.eye(3)).max()) <= 1e-12
+    return bool(T.is_identity)
 
 
 def _cameras_of(sample: Mapping[str, Any]) -> Mapping[str, Any]:
@@ -265,14 +339,15 @@ class RigTransform:
 
     Args:
         rig: the source :class:`Rig`.
-        transforms: camera name -> :class:`CameraTransform` (a rotation whose ``src`` is that
-            camera); cameras left out get the identity.
+        transforms: camera name -> a rotation whose ``src`` is that camera: a :class:`CameraTransform`
+            for a :class:`Camera`, a :class:`~camrot.model_transform.ModelTransform` (e.g.
+            :func:`camrot.rotation` of the model) for a camera model; cameras left out get the identity.
 
-    ``T.dst`` is the rig after the turn: each camera's new :class:`Camera` and extrinsics
-    (``<frame>2cam' = R4 @ <frame>2cam``, ``cam2<frame>' = cam2<frame> @ R4^T``).
+    ``T.dst`` is the rig after the turn: each camera's new :class:`Camera` (or camera model) and extrinsics
+    (``<frame>2cam' = R4 @ <frame>2cam``, ``cam2<frame>' = cam2<frame> @ R4^T``), the same rules for every model.
     """
 
-    def __init__(self, rig: Rig, transforms: Mapping[str, CameraTransform] | None = None) -> None:
+    def __init__(self, rig: Rig, transforms: Mapping[str, AnyTransform] | None = None) -> None:
         if not isinstance(rig, Rig):
             raise TypeError(f"rig must be a camrot.rig.Rig, got {type(rig).__name__}")
         if transforms is not None and not isinstance(transforms, Mapping):
@@ -283,15 +358,19 @@ class RigTransform:
             if name not in rig.names:
                 raise MissingKeyError(f"transforms: a transform for camera {name!r}, which is not in the rig "
                                       f"{list(rig.names)}")
-        Ts = {}
+        Ts: dict[str, AnyTransform] = {}
         for c in rig:
             T = transforms.get(c.name)
             if T is None:
-                T = identity(c.camera)
-            if not isinstance(T, CameraTransform):
+                T = _model_identity(c.camera) if isinstance(c.camera, CameraModel) else identity(c.camera)
+            if c.is_model and not isinstance(T, ModelTransform):
+                raise TypeError(f"camera {c.name!r}: transforms[{c.name!r}] must be a ModelTransform for this camera "
+                                f"model (e.g. camrot.rotation(model, R=...)), got "
+                                f"{type(T).__name__}")
+            if not c.is_model and not isinstance(T, CameraTransform):
                 raise TypeError(f"camera {c.name!r}: transforms[{c.name!r}] must be a CameraTransform (e.g. "
                                 f"camrot.rotation(camera, R=...)), got {type(T).__name__}")
-            if T.src is not c.camera and not T.src.isclose(c.camera, 1e-9):
+            if not _same_src(T, c.camera):
                 raise ValueError(f"camera {c.name!r}: the transform's source camera {T.src} is not the rig's "
                                  f"{c.camera}")
             if not _is_rotation(T.R):
@@ -299,13 +378,13 @@ class RigTransform:
                                  "general linear maps would make the extrinsics non-rigid")
             Ts[c.name] = T
         self.src = rig
-        self.transforms: Mapping[str, CameraTransform] = Ts
-        self.dst = Rig([c if Ts[c.name].is_identity else RigCamera._trusted(
+        self.transforms: Mapping[str, AnyTransform] = Ts
+        self.dst = Rig([c if _is_identity(Ts[c.name]) else RigCamera._trusted(
             c.name, Ts[c.name].dst,
             {k: _read_only(turn_extrinsic(k, Ts[c.name].R, E)) for k, E in c.extrinsics.items()})
             for c in rig])
 
-    def __getitem__(self, name: str) -> CameraTransform:
+    def __getitem__(self, name: str) -> AnyTransform:
         try:
             return self.transforms[name]
         except KeyError:
@@ -317,14 +396,14 @@ class RigTransform:
 
     @property
     def is_identity(self) -> bool:
-        return all(T.is_identity for T in self.transforms.values())
+        return all(_is_identity(T) for T in self.transforms.values())
 
     def inverse(self) -> "RigTransform":
         """The rig transform that turns every camera back (``dst`` -> ``src``)."""
         return RigTransform(self.dst, {n: T.inverse() for n, T in self.transforms.items()})
 
     def __repr__(self) -> str:
-        turned = {n: np.round(T.R, 4).tolist() for n, T in self.transforms.items() if not T.is_identity}
+        turned = {n: np.round(T.R, 4).tolist() for n, T in self.transforms.items() if not _is_identity(T)}
         return f"RigTransform({turned})"
 
     # -- the sample ---------------------------------------------------------------------------
@@ -360,9 +439,9 @@ class RigTransform:
         out_cams = {}
         for name in self.names:
             c, T = src[name], self.transforms[name]
-            if T.src is not c.camera and not T.src.isclose(c.camera, 1e-9):
-                raise ValueError(f"camera {name!r}: key 'K' / 'image' do not match the rig transform's camera "
-                                 f"({c.camera} vs {T.src})")
+            if not _same_src(T, c.camera):
+                raise ValueError(f"camera {name!r}: key 'K' / 'camera_model' / 'image' do not match the rig "
+                                 f"transform's camera ({c.camera} vs {T.src})")
             out_cams[name] = _apply_camera(name, T, cams[name], c, boxes, lidar_cuboids, objects, box_mode,
                                            error_tol, points if depth_from_points else None, valid_mask, options,
                                            points if box_points else None)
@@ -379,10 +458,10 @@ def _copy(v: Any) -> Any:
     return v
 
 
-def _apply_camera(name: str, T: CameraTransform, d: Mapping[str, Any], c: RigCamera, boxes: Any,
+def _apply_camera(name: str, T: AnyTransform, d: Mapping[str, Any], c: RigCamera, boxes: Any,
                   lidar_cuboids: Any, objects: Mapping[str, Any], box_mode: BoxMode, error_tol: float, points: Any,
                   valid_mask: bool, options: Mapping[str, Any], box_points: Any = None) -> dict:
-    if T.is_identity:
+    if _is_identity(T):
         out = {k: _copy(v) for k, v in d.items()}
         out["valid_mask"], out["transform"] = T.valid_mask(), T
         inst = out.get("instances")
@@ -414,7 +493,7 @@ def _apply_camera(name: str, T: CameraTransform, d: Mapping[str, Any], c: RigCam
         for k in _PROJECTIONS:
             if k in d:
                 out[k] = (projection_matrix(T.dst.K, out["lidar2cam"]) if "lidar2cam" in c.extrinsics
-                          else turn_projection(T.H, _check_projection(name, k, d[k])))
+                          else turn_projection(_affine_H(T), _check_projection(name, k, d[k])))
         if d.get("lidar_depth") is not None and points is None:  # a sparse z map: warp_depth keeps it exact
             try:
                 out["lidar_depth"] = T.warp_depth(d["lidar_depth"])
@@ -428,9 +507,17 @@ def _apply_camera(name: str, T: CameraTransform, d: Mapping[str, Any], c: RigCam
     if points is not None:
         if "lidar2cam" not in c.extrinsics:
             raise ValueError(f"camera {name!r}: depth from points needs key 'lidar2cam'")
-        P = projection_matrix(T.dst.K, turn_extrinsic("lidar2cam", T.R, c.extrinsics["lidar2cam"]))
-        out["lidar_depth"] = depth_map_from_points(P, points, T.dst.width, T.dst.height)
+        lidar2cam = turn_extrinsic("lidar2cam", T.R, c.extrinsics["lidar2cam"])
+        out["lidar_depth"] = (depth_map_from_model(T.dst, lidar2cam, points) if isinstance(T.dst, CameraModel) else
+                              depth_map_from_points(projection_matrix(T.dst.K, lidar2cam), points, T.dst.width,
+                                                    T.dst.height))
     return out
+
+
+def _affine_H(T: AnyTransform) -> np.ndarray:
+    """``K' R K^-1`` of the affine parts: the pixel homography of a pinhole, and for a camera model the map of
+    ``lidar2img = K4 @ lidar2cam`` (K its affine part) to ``K'4 @ R4 @ lidar2cam``."""
+    return T.H if T.H is not None else homography(T.src.K, T.R, T.dst.K)
 
 
 def _check_projection(cam: str, key: str, P: Any) -> np.ndarray:
@@ -442,10 +529,14 @@ def _check_projection(cam: str, key: str, P: Any) -> np.ndarray:
 
 # -- per-camera labels ------------------------------------------------------------------------------
 
-def _visible(T: CameraTransform, R: np.ndarray, c: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(tight canvas-clipped 2D boxes (n, 4), LABEL_RULE mask (n,)) of cuboids in the new camera frame."""
+def _visible(T: AnyTransform, R: np.ndarray, c: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(tight canvas-clipped 2D boxes (n, 4), LABEL_RULE / MODEL_LABEL_RULE mask (n,)) of cuboids in the new
+    camera frame."""
     if len(c) == 0:
         return np.zeros((0, 4)), np.zeros(0, bool)
+    if isinstance(T.dst, CameraModel):
+        boxes, vis = T.boxes2d_from_cuboids(R, c, s)
+        return boxes, vis & T.dst.project(c)[1]
     boxes, front = clipped_projection_boxes(T.dst.K, cuboid_corners(R, c, s))
     boxes = clip_boxes(boxes, *T.dst_size)
     with np.errstate(invalid="ignore"):
@@ -453,10 +544,13 @@ def _visible(T: CameraTransform, R: np.ndarray, c: np.ndarray, s: np.ndarray) ->
     return boxes, front & area & (c[:, 2] > 0)
 
 
-def _may_see(T: CameraTransform, c: np.ndarray, r: np.ndarray) -> np.ndarray:
+def _may_see(T: AnyTransform, c: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Cheap pre-test of :data:`LABEL_RULE` for objects within spheres (centre c (n, 3) in the new
     camera frame, radius r (n,)): False only where the centre is behind the camera or the sphere lies
-    wholly outside one side plane of the canvas frustum (so the rule fails)."""
+    wholly outside one side plane of the canvas frustum (so the rule fails). For a camera model: the
+    centre's ray is inside its field of view (that part of :data:`MODEL_LABEL_RULE`)."""
+    if isinstance(T.dst, CameraModel):
+        return T.dst.project(c)[1] if len(c) else np.zeros(0, bool)
     rays = T.dst.rays(T.dst.corners())                        # (4, 3), the canvas corners
     n = np.cross(rays, np.roll(rays, -1, axis=0))
     n /= np.linalg.norm(n, axis=1, keepdims=True)
@@ -464,7 +558,7 @@ def _may_see(T: CameraTransform, c: np.ndarray, r: np.ndarray) -> np.ndarray:
     return (c[:, 2] > 0) & ((c @ n.T) >= -r[:, None]).all(1)
 
 
-def camera_labels(T: CameraTransform, instances: Mapping[str, Any], boxes: Any = None, lidar2cam: Any = None,
+def camera_labels(T: AnyTransform, instances: Mapping[str, Any], boxes: Any = None, lidar2cam: Any = None,
                   objects: Mapping[str, Any] | None = None, box_mode: BoxMode = "keep_yaw",
                   error_tol: float = 1e-6, camera: str = "camera",
                   lidar_cuboids: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
@@ -472,7 +566,8 @@ def camera_labels(T: CameraTransform, instances: Mapping[str, Any], boxes: Any =
     """One camera's labels after its turn T (the camera-frame boxes, 2D boxes, centres and depths).
 
     Args:
-        T: the camera's :class:`CameraTransform` (a rotation).
+        T: the camera's :class:`CameraTransform` (a rotation), or its ModelTransform for a camera model
+            (then 2D boxes, ``center_2d`` and the view test go through the model: :data:`MODEL_LABEL_RULE`).
         instances: the old labels, per-object arrays: ``bbox_3d`` (n, 7) camera boxes ``x, y, z``
             (box centre), ``l, h, w``, ``ry`` (required); optional ``lidar_index`` (n,) (row in
             ``boxes``), ``bbox``, ``center_2d``, ``depth`` (recomputed) and any other per-object
@@ -578,7 +673,7 @@ def camera_labels(T: CameraTransform, instances: Mapping[str, Any], boxes: Any =
     return out
 
 
-def _box_points(T: CameraTransform, lidar2cam: Any, points: Any, exact: tuple[np.ndarray, np.ndarray, np.ndarray],
+def _box_points(T: AnyTransform, lidar2cam: Any, points: Any, exact: tuple[np.ndarray, np.ndarray, np.ndarray],
                 fit: np.ndarray, camera: str) -> tuple[np.ndarray, np.ndarray]:
     """(n,) counts of LiDAR points inside each exact turned cuboid and inside its yaw-only fit (camera boxes (n, 7))."""
     X = np.asarray(points)
@@ -586,7 +681,7 @@ def _box_points(T: CameraTransform, lidar2cam: Any, points: Any, exact: tuple[np
         raise ValueError(f"camera {camera!r}: 'points' must be a numeric (N, >=3) array, got shape {X.shape}")
     if len(exact[1]) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    Xc = update_points(transform_points(lidar2cam, X[:, :3]), T.A)           # the new camera frame
+    Xc = update_points(transform_points(lidar2cam, X[:, :3]), T.R)           # the new camera frame
     # only points within the spheres around the objects can be inside (a cheap pre-filter)
     r = np.linalg.norm(np.maximum(exact[2], fit[:, 3:6]), axis=1) / 2
     near = (np.abs(Xc[:, None, :] - exact[1][None]).max(-1) <= r[None]).any(1)
@@ -596,21 +691,30 @@ def _box_points(T: CameraTransform, lidar2cam: Any, points: Any, exact: tuple[np
             points_in_cuboids(Xc, Rf, cf, sf).sum(0).astype(np.int64))
 
 
-def _turn_cuboids(T: CameraTransform, R: np.ndarray, c: np.ndarray, s: np.ndarray
+def _turn_cuboids(T: AnyTransform, R: np.ndarray, c: np.ndarray, s: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``T.apply_cuboids`` for the pose arrays built here (orthonormal by construction, so its input
     checks are skipped): ``(Q R, A c, s size)`` with A = s Q, the same rule as ``apply_cuboids``."""
+    if isinstance(T, ModelTransform):
+        return T.apply_cuboids(R, c, s)
     scale, Q = T._linear_parts
     if scale is None or T.is_mirror:
         return T.apply_cuboids(R, c, s)
     return Q @ R, update_points(c, T.A), s * scale
 
 
-def moved_pixel_depth(T: CameraTransform, uv: Any, depth: Any) -> tuple[np.ndarray, np.ndarray]:
+def moved_pixel_depth(T: AnyTransform, uv: Any, depth: Any) -> tuple[np.ndarray, np.ndarray]:
     """Pixels (n, 2) with z-depth (n,) -> new pixels and depths after the turn, without 3D boxes:
-    ``p' ≃ H p`` and ``z' = z (R K^-1 p)_z`` (conventions.md: update rules, z-depth)."""
+    ``p' ≃ H p`` and ``z' = z (R K^-1 p)_z`` (conventions.md: update rules, z-depth). For a camera
+    model: ``p'`` by ``T.apply_pixels`` (NaN outside the fields of view) and ``z' = z (R d)_z / d_z`` for the
+    pixel's ray d."""
     uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
     z = np.asarray(depth, dtype=np.float64).reshape(-1)
+    if isinstance(T, ModelTransform) and T.H is None:
+        d, _ = T.src.unproject(uv)
+        uv2, _ = T.apply_pixels(uv)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return uv2, update_depth(z, d[:, 2] / (d @ T.R[2]))
     uv2, w = apply_homography(T.H, uv)
     return uv2, update_depth(z, 1.0 / w)  # w = (R K^-1 p)_z is 1 / (the inverse map's w at p')
 
@@ -648,17 +752,31 @@ def rig_rotation(rig: Rig, angles: Mapping[str, Sequence[float] | Mapping[str, f
         raise TypeError("angles must be a dict of camera name -> (yaw, pitch, roll) degrees, got "
                         f"{type(angles).__name__} {angles!r}")
     size = check_output_size(output_size)
-    Ts = {}
+    Ts: dict[str, AnyTransform] = {}
     for name, a in angles.items():
         cam = rig[name].camera
-        Ts[name] = rotation(cam, **_camera_angles(name, a), canvas=canvas, max_canvas=max_canvas,
-                            on_overflow=on_overflow, output_size=size)
+        kw = _camera_angles(name, a)
+        if isinstance(cam, CameraModel):
+            try:
+                Ts[name] = rotation(cam, **kw, canvas=canvas, max_canvas=max_canvas, on_overflow=on_overflow,
+                                    output_size=size)
+            except (TypeError, ValueError) as e:
+                raise type(e)(f"camera {name!r}: {e}") from None
+        else:
+            Ts[name] = rotation(cam, **kw, canvas=canvas, max_canvas=max_canvas, on_overflow=on_overflow,
+                                output_size=size)
     if size is not None:
         for c in rig:
             if c.name not in Ts:
-                Ts[c.name] = CameraTransform(np.eye(3), c.camera, make_canvas(c.camera, np.eye(3), "same", max_canvas,
-                                                                              output_size=size))
+                Ts[c.name] = _unturned(c.camera, size, max_canvas)
     return RigTransform(rig, Ts)
+
+
+def _unturned(cam: AnyCamera, size: tuple[int, int], max_canvas: float) -> AnyTransform:
+    """A camera that is not turned, resized and padded into exactly ``size`` (W, H) by a change of K alone."""
+    if isinstance(cam, CameraModel):
+        return _model_identity(cam, size, max_canvas)
+    return CameraTransform(np.eye(3), cam, make_canvas(cam, np.eye(3), "same", max_canvas, output_size=size))
 
 
 class RandomRigRotation:
@@ -729,7 +847,21 @@ class RandomRigRotation:
         if not isinstance(rig, Rig):
             raise TypeError(f"rig must be a camrot.rig.Rig, got {type(rig).__name__}")
         prm = self.sample_params(rig, key, rng)
-        return RigTransform(rig, {c.name: self.policy.build(c.camera, prm[c.name]) for c in rig})
+        return RigTransform(rig, {c.name: self._build(c, prm[c.name]) for c in rig})
+
+    def _build(self, c: RigCamera, prm: RandomCameraRotation.Params) -> AnyTransform:
+        """One camera's transform for its draw: :meth:`RandomCameraRotation.build`, or for a camera model
+        :func:`camrot.rotation` of the model with the same canvas options."""
+        if not isinstance(c.camera, CameraModel):
+            return self.policy.build(c.camera, prm)
+        p = self.policy
+        if not prm.fired:
+            return _model_identity(c.camera, p.output_size, p.max_canvas)
+        try:
+            return rotation(c.camera, prm.yaw, prm.pitch, prm.roll, canvas=p.canvas, max_canvas=p.max_canvas,
+                            on_overflow=p.on_overflow, output_size=p.output_size)
+        except (TypeError, ValueError) as e:
+            raise type(e)(f"camera {c.name!r}: {e}") from None
 
     def __call__(self, sample: Mapping[str, Any], key: int | None = None, rng: np.random.Generator | None = None,
                  depth_from_points: bool = False, valid_mask: bool = True, box_points: bool = False) -> dict:

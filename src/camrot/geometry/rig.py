@@ -107,10 +107,26 @@ def depth_map_from_points(P: Any, X: Any, width: int, height: int) -> np.ndarray
     X = np.asarray(X)[:, :3].astype(np.float64)
     p = transform_points(P, X)
     z = p[:, 2]
-    front = z > 0
     with np.errstate(divide="ignore", invalid="ignore"):
         u = np.floor(p[:, 0] / z + 0.5)
         v = np.floor(p[:, 1] / z + 0.5)
+    return _splat(u, v, z, z > 0, width, height)
+
+
+def depth_map_from_model(model: Any, sensor2cam: Any, X: Any) -> np.ndarray:
+    """:func:`depth_map_from_points` for a camera model (:mod:`camrot.geometry.models`): sensor points X
+    (N, >=3) through the rigid ``sensor2cam`` (4, 4), projected by ``model.project``; the map is
+    (model.height, model.width) float32 of camera z. Points outside the model's field of view, or with
+    z <= 0 (a fisheye wider than 180 deg sees some: their z-depth is not positive), are dropped."""
+    Xc = transform_points(sensor2cam, np.asarray(X)[:, :3].astype(np.float64))
+    uv, ok = model.project(Xc)
+    with np.errstate(invalid="ignore"):
+        u, v = np.floor(uv[:, 0] + 0.5), np.floor(uv[:, 1] + 0.5)
+    return _splat(u, v, Xc[:, 2], ok & (Xc[:, 2] > 0), model.width, model.height)
+
+
+def _splat(u: np.ndarray, v: np.ndarray, z: np.ndarray, front: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Pixel columns u, rows v (rounded), depths z, usable points ``front`` -> the sparse map (nearest z wins)."""
     ok = front & (u >= 0) & (u < width) & (v >= 0) & (v < height)
     idx = (v[ok] * width + u[ok]).astype(np.int64)
     zs = z[ok]
