@@ -2,7 +2,9 @@
 
 A pure rotation about the optical centre moves every pixel by one homography,
 ``H = K' R K^-1``, whatever the scene depth, so the image, intrinsics, depth (with its
-values), masks, normals, points, cuboids and keypoints can all be updated exactly.
+values), masks, normals, points, cuboids and keypoints can all be updated exactly. Other
+central cameras (fisheye, distortion: :mod:`camrot.geometry.models`) move by per-pixel ray maps;
+:func:`rotation` takes either and returns a :class:`Transform` (docs/ARCHITECTURE.md).
 
 Example:
     >>> import numpy as np, camrot
@@ -18,7 +20,9 @@ from pathlib import Path
 
 from . import geometry, policy
 from .geometry.camera import Camera
+from .model_transform import ModelTransform, rectify
 from .policy import RandomCameraRotation, preset
+from .protocol import Transform
 from .rig import RandomRigRotation, Rig, RigCamera, RigTransform, rig_rotation
 from .targets import TARGETS, apply_to_sample, register_target
 from .transform import CameraTransform, identity, linear, mirror, rotation
@@ -37,7 +41,8 @@ def sample_data(name: str = "") -> Path:
     return p
 
 __all__ = [
-    "Camera", "CameraTransform", "RandomCameraRotation", "RandomRigRotation", "Rig", "RigCamera", "RigTransform",
+    "Camera", "CameraTransform", "ModelTransform", "RandomCameraRotation", "RandomRigRotation", "Rig", "RigCamera", "RigTransform",
     "rig_rotation", "TARGETS", "apply_to_sample", "geometry",
-    "identity", "linear", "mirror", "policy", "preset", "presets", "register_target", "rotation", "sample_data",
+    "Transform", "identity", "linear", "mirror", "policy", "preset", "presets", "rectify", "register_target",
+    "rotation", "sample_data",
 ]

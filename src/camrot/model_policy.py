@@ -1,21 +1,20 @@
-"""Random 3DRot for camera models: the core policy's draws, built as :class:`~camrot.model_transform.ModelTransform`.
+"""Deprecated (removed in the next release): :class:`camrot.RandomCameraRotation` takes camera models.
 
-A sample carries its camera as ``camera_model`` (a :class:`~camrot.geometry.models.CameraModel`)
-instead of ``K``; the result holds the destination model under the same key (and ``K``, its
-affine part, when the sample had one). Everything else is :class:`camrot.RandomCameraRotation`:
-the same angle ranges, probabilities, seeding and per-sample keys.
+A sample that carries its camera as ``camera_model`` (a :class:`~camrot.geometry.models.CameraModel`)
+instead of ``K`` goes through :class:`camrot.RandomCameraRotation` with the same angle ranges,
+probabilities, seeding and per-sample keys, and its ``output`` / ``focal``.
+:class:`RandomModelRotation` is that policy under its old name.
 """
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
 
 from .geometry.models import CameraModel, as_model
-from .geometry.mirrors import mirror_matrix
-from .model_transform import ModelTransform, Output, check_output, model_rotation
+from .model_transform import ModelTransform
 from .policy import RandomCameraRotation
-from .targets import apply
 
 
 def mirrored_model(model: CameraModel) -> CameraModel:
@@ -27,54 +26,38 @@ def mirrored_model(model: CameraModel) -> CameraModel:
     return model.mirrored("horizontal")
 
 
-class RandomModelRotation:
-    """Random camera rotation (and mirror) for a camera-model sample.
+class RandomModelRotation(RandomCameraRotation):
+    """Deprecated alias of :class:`camrot.RandomCameraRotation` for camera-model samples.
 
-    Args are those of :class:`camrot.RandomCameraRotation` (angle ranges in degrees, ``p``,
-    ``mirror``, ``canvas``, ``max_canvas``, ``on_overflow``, ``free_axis``, ``chirality``, ``seed``),
-    plus ``output`` / ``focal`` of :func:`~camrot.model_transform.model_rotation` (e.g.
-    ``output='pinhole'`` rotates and rectifies in one warp). Unfired samples keep their camera
-    (and with ``output='pinhole'`` are still rectified).
+    Same arguments (``output`` / ``focal`` included) and draws. As before, every camera (a pinhole
+    :class:`~camrot.geometry.camera.Camera` too) is built as a
+    :class:`~camrot.model_transform.ModelTransform`, and a sample needs ``camera_model``.
     """
 
-    def __init__(self, *args: Any, output: Output | CameraModel | None = None, focal: float | None = None,
-                 **kw: Any) -> None:
-        check_output(output, focal)  # at construction, not at the first sample
-        self.base = RandomCameraRotation(*args, **kw)
-        self.output, self.focal = output, focal
+    def __init__(self, *args: Any, **kw: Any) -> None:
+        warnings.warn("camrot.model_policy.RandomModelRotation is deprecated: camrot.RandomCameraRotation "
+                      "takes camera-model samples (same arguments)", DeprecationWarning, stacklevel=2)
+        super().__init__(*args, **kw)
 
-    def build(self, model: CameraModel, params: RandomCameraRotation.Params) -> ModelTransform:
-        """The deterministic transform for drawn parameters."""
-        b = self.base
-        if params.fired:
-            T = model_rotation(model, params.yaw, params.pitch, params.roll, canvas=b.canvas, output=self.output,
-                               focal=self.focal, max_canvas=b.max_canvas, on_overflow=b.on_overflow)
-        elif self.output is None or self.output == "same":
-            T = ModelTransform(np.eye(3), model, model)
-        else:
-            T = model_rotation(model, canvas="same", output=self.output, focal=self.focal)
-        if params.mirrored:
-            M = mirror_matrix("horizontal")
-            T = ModelTransform(M @ T.R, T.src, mirrored_model(T.dst))
-        return T
+    @property
+    def base(self) -> RandomCameraRotation:
+        """The policy itself (the old wrapper's ``base``: its draws, ``rng_for`` and settings)."""
+        return self
 
-    def sample_transform(self, model: Any, rng: np.random.Generator | None = None) -> ModelTransform:
-        return self.build(as_model(model), self.base.sample_params(rng))
+    def build(self, model: Any, params: RandomCameraRotation.Params) -> ModelTransform:  # type: ignore[override]
+        """The deterministic transform for drawn parameters (always a ModelTransform)."""
+        return super().build(as_model(model), params)
+
+    def sample_transform(self, model: Any, rng: np.random.Generator | None = None  # type: ignore[override]
+                         ) -> ModelTransform:
+        return self.build(model, self.sample_params(rng))
 
     def __call__(self, sample: dict, rng: np.random.Generator | None = None, key: int | None = None) -> dict:
         if not isinstance(sample, dict):
             raise TypeError(f"sample must be a dict, got {type(sample).__name__}")
         if "camera_model" not in sample:
             raise ValueError(f"sample needs key 'camera_model' (a camrot CameraModel; has {sorted(sample)})")
-        model = as_model(sample["camera_model"])
-        img = sample.get("image")
-        if isinstance(img, np.ndarray) and img.shape[:2] != (model.height, model.width):
-            raise ValueError(f"sample['image'] of shape {img.shape} does not match the camera model's "
-                             f"{model.width}x{model.height}")
-        if rng is None and key is not None:
-            rng = self.base.rng_for(key)
-        T = self.sample_transform(model, rng)
-        return apply(T, sample, free_axis=self.base.free_axis, chirality=self.base.chirality)
+        return super().__call__(sample, rng, key)
 
     def __repr__(self) -> str:
-        return f"RandomModelRotation({self.base!r}, output={self.output!r}, focal={self.focal})"
+        return f"RandomModelRotation({self._settings()})"

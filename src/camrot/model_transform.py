@@ -5,8 +5,10 @@ moves pixels by a homography. :class:`ModelTransform` maps each destination pixe
 ray (``dst.unproject``), rotates it back (``R^T``) and projects it with the source model:
 a per-pixel :class:`~camrot.backends.remap.RayMap` for ``cv2.remap`` (and ``grid_sample``,
 :mod:`camrot.torch.remap`). The map depends only on (source model, destination model, R),
-so it is cached. Method names follow :class:`~camrot.transform.CameraTransform`, so the
-targets table (:func:`camrot.apply_to_sample`) works unchanged.
+so it is cached. It implements :class:`camrot.Transform` with the members and signatures of
+:class:`~camrot.transform.CameraTransform` (tests/test_protocol.py), so the targets table
+(:func:`camrot.apply_to_sample`) and the policy work unchanged. Build one with
+:func:`camrot.rotation` / :func:`camrot.mirror` / :func:`camrot.identity` on a camera model.
 
 When both cameras are undistorted pinholes every method is the :class:`CameraTransform`
 homography path itself, bit for bit.
@@ -16,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+import warnings
 from collections import OrderedDict
 from functools import cached_property
 from pathlib import Path
@@ -33,13 +36,10 @@ from .geometry.models import (CameraModel, Pinhole, as_model, cuboid_boxes, larg
                               rotated_extent)
 from .geometry.mirrors import FREE_AXIS
 from .targets import register_target
-from .transform import CameraTransform, check_padding, check_points, check_stack, rotation
+from .transform import EDGE_SAMPLES, CameraTransform, check_padding, check_points, check_samples, check_stack, rotation
 
 ModelCanvas = Literal["expand", "same", "valid"]
 Output = Literal["same", "pinhole"]
-
-#: Samples per cuboid edge for :meth:`ModelTransform.boxes2d_from_cuboids` (see its error bound).
-EDGE_SAMPLES = 64
 
 _CACHE: "OrderedDict[tuple, rmb.RayMap]" = OrderedDict()
 _CACHE_SIZE = [8]
@@ -248,12 +248,12 @@ def _camera_model(T: Any, model: Any) -> dict:
 
 
 class ModelTransform:
-    """A rotation (or mirror) about the optical centre between two camera models.
+    """A rotation (or mirror) about the optical centre between two camera models: a :class:`camrot.Transform`.
 
     Attributes:
-        R: (3, 3) orthogonal point transform, X_dst = R @ X_src.
+        R: (3, 3) orthogonal point transform, X_dst = R @ X_src; ``A`` is the same matrix.
         src, dst: source and destination :class:`~camrot.geometry.models.CameraModel`.
-        H: the pixel homography when both are undistorted pinholes, else None.
+        H: the pixel homography when both are undistorted pinholes, else None; ``H_inv`` its inverse.
     """
 
     def __init__(self, R: Any, src: CameraModel | Camera, dst: CameraModel | Camera) -> None:
@@ -263,9 +263,10 @@ class ModelTransform:
                              "maps exist for pinhole cameras only (camrot.linear)")
         self.src, self.dst = as_model(src), as_model(dst)
         self._linear = CameraTransform(A, self.src.camera, self.dst.camera)
-        self.R = self._linear.R
+        self.R = self.A = self._linear.R
         self._pinhole = self._linear if (self.src.is_pinhole and self.dst.is_pinhole) else None
         self.H = self._linear.H if self._pinhole is not None else None
+        self.H_inv = self._linear.H_inv if self._pinhole is not None else None
 
     @property
     def dst_size(self) -> tuple[int, int]:
@@ -273,17 +274,33 @@ class ModelTransform:
 
     @property
     def is_mirror(self) -> bool:
+        """True if the point transform reverses chirality (det < 0)."""
         return self._linear.is_mirror
+
+    @cached_property
+    def is_identity(self) -> bool:
+        """True if R is the identity (to 1e-12) and dst is src: a transform that changes nothing."""
+        return self.dst == self.src and float(np.abs(self.R - np.eye(3)).max()) <= 1e-12
+
+    @property
+    def scale(self) -> float | None:
+        """1 for the rotations and mirrors a camera-model transform holds (as :attr:`CameraTransform.scale`)."""
+        return self._linear.scale
 
     @property
     def K(self) -> np.ndarray:
         """The destination model's affine part (3, 3) (its intrinsics for a pinhole)."""
         return self.dst.K
 
-    def then(self, other: "ModelTransform") -> "ModelTransform":
-        """``self`` followed by ``other`` (whose source must be ``self.dst``), warped in one pass."""
+    def then(self, other: Any) -> "ModelTransform":
+        """``self`` followed by ``other`` (whose source must be ``self.dst``), warped in one pass.
+
+        ``other`` may be a pinhole :class:`CameraTransform` (a rotation or mirror) as well."""
+        if isinstance(other, CameraTransform):
+            other = ModelTransform(other.A, other.src, other.dst)
         if not isinstance(other, ModelTransform):
-            raise TypeError(f"then() takes a ModelTransform, got {type(other).__name__}")
+            raise TypeError(f"then() takes a camrot Transform (ModelTransform or CameraTransform), "
+                            f"got {type(other).__name__}")
         if other.src != self.dst:
             raise ValueError(f"cannot compose: the second transform's source {other.src!r} is not this "
                              f"transform's destination {self.dst!r}")
@@ -302,8 +319,15 @@ class ModelTransform:
         return ray_map(self.src, self.dst, self.R)
 
     # -- dense targets ----------------------------------------------------------
-    def _check(self, name: str, a: Any, channels: int | None = None) -> np.ndarray:
+    def check_dense(self, name: str, a: Any, channels: int | None = None) -> np.ndarray:
+        """A dense map of the source size (H, W[, C]) as a C-contiguous real array, else an error naming it."""
         return self._linear.check_dense(name, a, channels)
+
+    def check_single_channel(self, name: str, a: Any) -> np.ndarray:
+        """A numeric one-value-per-pixel map (H, W) of the source size, else an error naming it."""
+        return self._linear.check_single_channel(name, a)
+
+    _check = check_dense
 
     def valid_mask(self) -> np.ndarray:
         """Bool (H', W'): the destination ray is inside both fields of view and its nearest source pixel exists."""
@@ -437,9 +461,10 @@ class ModelTransform:
         return res
 
     # -- sparse targets: exact, from R alone -------------------------------------
-    def apply_points(self, X: Any, mask: Any = None) -> np.ndarray:
-        """Camera-frame points (N, 3): ``X' = R X`` (padding entries, ``mask`` False, unchanged)."""
-        return self._linear.apply_points(X, mask)
+    def apply_points(self, X: Any, mask: Any = None, out: np.ndarray | None = None) -> np.ndarray:
+        """Camera-frame points (N, 3): ``X' = R X`` (padding entries, ``mask`` False, unchanged; ``out``: a
+        buffer to write into, as :meth:`CameraTransform.apply_points`)."""
+        return self._linear.apply_points(X, mask, out)
 
     def apply_cuboids(self, R_obj: Any, center: Any, size: Any, free_axis: int = FREE_AXIS,
                       chirality: str = "safe", mask: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -493,7 +518,8 @@ class ModelTransform:
         pinhole, the box of the outline is a loose stand-in for the object's tight box.
         """
         if self._pinhole is not None:
-            return self._pinhole.apply_boxes2d(boxes, clip)
+            return self._pinhole.apply_boxes2d(boxes, clip, samples)
+        samples = check_samples(samples)
         b = check_points("boxes", boxes, 4)
         t = np.linspace(0.0, 1.0, samples)
         u0, v0, u1, v1 = (b[:, i:i + 1] for i in range(4))
@@ -529,9 +555,8 @@ class ModelTransform:
         is inside the field of view.
         """
         if self._pinhole is not None:
-            return self._pinhole.boxes2d_from_cuboids(R_obj, center, size, near, clip)
-        if not (isinstance(samples, int) and samples >= 2):
-            raise ValueError(f"samples must be an int >= 2, got {samples!r}")
+            return self._pinhole.boxes2d_from_cuboids(R_obj, center, size, near, clip, samples)
+        samples = check_samples(samples)
         out, front = cuboid_boxes(self.dst, check_stack("R_obj", R_obj, (3, 3)), check_stack("center", center, (3,)),
                                   check_stack("size", size, (3,)), near, samples)
         if clip:
@@ -552,7 +577,7 @@ def axial_focal(model: CameraModel) -> tuple[float, float]:
 
 
 def check_output(output: Any, focal: Any) -> None:
-    """Refuse an ``output`` / ``focal`` pair that :func:`model_rotation` cannot use (ValueError / TypeError naming it).
+    """Refuse an ``output`` / ``focal`` pair that :func:`camrot.rotation` cannot use (ValueError / TypeError naming it).
 
     ``output``: None, 'same', 'pinhole', a CameraModel or a Camera. ``focal``: None, or a positive finite
     number of pixels, and only with ``output='pinhole'`` (any other output has its own focal).
@@ -651,7 +676,22 @@ def model_rotation(model: CameraModel | Camera, yaw: float = 0.0, pitch: float =
                    canvas: ModelCanvas | CameraModel | Camera = "expand", output: Output | CameraModel | None = None,
                    focal: float | None = None, max_canvas: float = DEFAULT_MAX_CANVAS, on_overflow: Overflow = "error",
                    R: Any = None, output_size: Any = None) -> ModelTransform:
-    """Rotate a camera of any model about its optical centre (angles in degrees, conventions.md signs).
+    """Deprecated alias of :func:`camrot.rotation` (which takes every camera model): removed in the next release.
+
+    The same result as ``camrot.rotation(as_model(model), ...)``: a :class:`ModelTransform`, also for
+    a pinhole :class:`Camera`.
+    """
+    warnings.warn("camrot.model_transform.model_rotation is deprecated: camrot.rotation takes every camera "
+                  "model (same arguments)", DeprecationWarning, stacklevel=2)
+    return _model_rotation(model, yaw, pitch, roll, canvas, output, focal, max_canvas, on_overflow, R, output_size)
+
+
+def _model_rotation(model: CameraModel | Camera, yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0,
+                    canvas: ModelCanvas | CameraModel | Camera = "expand", output: Output | CameraModel | None = None,
+                    focal: float | None = None, max_canvas: float = DEFAULT_MAX_CANVAS,
+                    on_overflow: Overflow = "error", R: Any = None, output_size: Any = None) -> ModelTransform:
+    """Rotate a camera of any model about its optical centre (angles in degrees, conventions.md signs):
+    the camera-model path of :func:`camrot.rotation`.
 
     Args:
         model: the source :class:`~camrot.geometry.models.CameraModel` (a :class:`Camera` is a pinhole).
@@ -691,5 +731,5 @@ def model_rotation(model: CameraModel | Camera, yaw: float = 0.0, pitch: float =
 
 def rectify(model: CameraModel, focal: float | None = None, canvas: ModelCanvas | CameraModel | Camera = "same",
             **kw: Any) -> ModelTransform:
-    """Undistort to a pinhole (R = I unless yaw/pitch/roll/R are given): ``model_rotation(output='pinhole')``."""
-    return model_rotation(model, canvas=canvas, output="pinhole", focal=focal, **kw)
+    """Undistort to a pinhole (R = I unless yaw/pitch/roll/R are given): ``camrot.rotation(output='pinhole')``."""
+    return _model_rotation(model, canvas=canvas, output="pinhole", focal=focal, **kw)

@@ -1,4 +1,8 @@
-"""Random policy: samples a deterministic :class:`CameraTransform` per sample (the paper's settings).
+"""Random policy: samples a deterministic :class:`camrot.Transform` per sample (the paper's settings).
+
+One policy for every camera: a sample with ``K`` (a pinhole) gets a :class:`CameraTransform`, a
+sample with ``camera_model`` (any :mod:`camrot.geometry.models` model) a
+:class:`~camrot.model_transform.ModelTransform`, from the same draws.
 
 Seeding: ``seed=None`` draws fresh OS entropy. With an integer seed the stream is
 reproducible; inside a torch DataLoader worker it is derived from ``(seed, worker seed)``,
@@ -12,14 +16,16 @@ import math
 import os
 import sys
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Sequence, overload
 
 import numpy as np
 
 from .geometry.camera import Camera
 from .geometry.canvas import (DEFAULT_MAX_CANVAS, CanvasPolicy, Overflow, check_canvas_policy, check_max_canvas,
                               check_output_size, check_overflow, make_canvas)
-from .geometry.mirrors import FREE_AXIS, check_chirality, check_free_axis
+from .geometry.mirrors import FREE_AXIS, check_chirality, check_free_axis, mirror_matrix
+from .geometry.models import CameraModel, as_model
+from .model_transform import ModelTransform, Output, _model_rotation, check_output
 from .targets import apply
 from .transform import CameraTransform, identity, mirror, rotation
 
@@ -95,14 +101,20 @@ class RandomCameraRotation:
         max_canvas, on_overflow: the canvas memory bound (see :func:`camrot.rotation`).
         free_axis, chirality: cuboid mirror convention (Omni3D / KITTI: ``FREE_AXIS`` = 2).
         seed: int >= 0 for a reproducible stream, None for OS entropy.
+        output, focal: the destination camera model of camera-model samples (as :func:`camrot.rotation`):
+            None (the default: a fisheye stays a fisheye), ``'pinhole'`` (rotate and rectify in one
+            warp; unfired samples are still rectified) or a CameraModel. A pinhole ``K`` sample with
+            an ``output`` goes through the camera-model path too.
 
     Every argument is checked here, at construction (a bad value never waits for a worker's
     first draw); the settings are read-only attributes.
 
-    ``aug(sample)`` takes a framework-neutral dict (``image``, ``K`` required; ``depth``,
+    ``aug(sample)`` takes a framework-neutral dict (``image`` and ``K`` required, or
+    ``camera_model`` (a :class:`~camrot.geometry.models.CameraModel`) instead of ``K``; ``depth``,
     ``range``, ``mask``, ``segmentation``, ``nocs``, ``normals``, ``pointmap``, ``points``,
     ``cuboids``, ``keypoints``, ``extrinsics``, ``gravity`` optional) and returns a new dict
-    with those keys updated plus ``valid_mask`` and ``transform``.
+    with those keys updated plus ``valid_mask`` and ``transform`` (and the destination model under
+    ``camera_model``, its affine part under ``K`` when the sample had one).
 
     Example:
         >>> import numpy as np, camrot
@@ -117,7 +129,10 @@ class RandomCameraRotation:
                  p: float = 1.0, mirror: float = 0.0, canvas: CanvasPolicy = "expand",
                  max_canvas: float = DEFAULT_MAX_CANVAS, on_overflow: Overflow = "error",
                  free_axis: int = FREE_AXIS,
-                 chirality: str = "safe", seed: int | None = None, output_size: Any = None) -> None:
+                 chirality: str = "safe", seed: int | None = None, output_size: Any = None,
+                 output: Output | CameraModel | None = None, focal: float | None = None) -> None:
+        check_output(output, focal)
+        self._output, self._focal = output, focal
         self._yaw, self._pitch, self._roll = (angle_range(n, v) for n, v in (("yaw", yaw), ("pitch", pitch),
                                                                              ("roll", roll)))
         self._p, self._mirror = probability("p", p), probability("mirror", mirror)
@@ -142,6 +157,8 @@ class RandomCameraRotation:
     chirality = property(lambda self: self._chirality, doc="'safe' or 'naive' cuboid mirrors.")
     seed = property(lambda self: self._seed, doc="Seed of the stream (None: OS entropy).")
     output_size = property(lambda self: self._output_size, doc="(W, H) of every output, or None (the canvas').")
+    output = property(lambda self: self._output, doc="Destination model of camera-model samples (None: theirs).")
+    focal = property(lambda self: self._focal, doc="Focal (px) of output='pinhole', or None (the axis focal).")
 
     # -- randomness ---------------------------------------------------------
     def _generator(self) -> np.random.Generator:
@@ -181,8 +198,16 @@ class RandomCameraRotation:
         yaw, pitch, roll = (a if fired else 0.0 for a in angles)
         return self.Params(fired, yaw, pitch, roll, mirrored=bool(u[4] < self.mirror))
 
-    def build(self, cam: Camera, params: "RandomCameraRotation.Params") -> CameraTransform:
-        """The deterministic transform for drawn parameters."""
+    @overload
+    def build(self, cam: Camera, params: "RandomCameraRotation.Params") -> CameraTransform: ...
+    @overload
+    def build(self, cam: CameraModel, params: "RandomCameraRotation.Params") -> ModelTransform: ...
+
+    def build(self, cam: Camera | CameraModel, params: "RandomCameraRotation.Params") -> Any:
+        """The deterministic transform for drawn parameters: a CameraTransform for a pinhole Camera (without
+        ``output``), a ModelTransform for a camera model."""
+        if not isinstance(cam, Camera) or self.output is not None:
+            return self._build_model(as_model(cam), params)
         size = self.output_size
         if params.fired:
             T = rotation(cam, params.yaw, params.pitch, params.roll, canvas=self.canvas,
@@ -192,14 +217,35 @@ class RandomCameraRotation:
                 np.eye(3), cam, make_canvas(cam, np.eye(3), "same", self.max_canvas, output_size=size))
         return T.then(mirror(T.dst)) if params.mirrored else T
 
-    def sample_transform(self, cam: Camera, rng: np.random.Generator | None = None) -> CameraTransform:
-        """Sample a transform for ``cam``."""
+    def _build_model(self, model: CameraModel, params: "RandomCameraRotation.Params") -> ModelTransform:
+        size, out = self.output_size, self.output
+        if params.fired:
+            T = _model_rotation(model, params.yaw, params.pitch, params.roll, canvas=self.canvas, output=out,
+                                focal=self.focal, max_canvas=self.max_canvas, on_overflow=self.on_overflow,
+                                output_size=size)
+        elif (out is None or out == "same") and size is None:
+            T = ModelTransform(np.eye(3), model, model)
+        else:
+            T = _model_rotation(model, canvas="same", output=out, focal=self.focal, output_size=size)
+        if params.mirrored:  # fliplr's point transform into the mirrored model (CameraModel.mirrored)
+            T = ModelTransform(mirror_matrix("horizontal") @ T.R, T.src, T.dst.mirrored("horizontal"))
+        return T
+
+    @overload
+    def sample_transform(self, cam: Camera, rng: np.random.Generator | None = None) -> CameraTransform: ...
+    @overload
+    def sample_transform(self, cam: CameraModel, rng: np.random.Generator | None = None) -> ModelTransform: ...
+
+    def sample_transform(self, cam: Camera | CameraModel, rng: np.random.Generator | None = None) -> Any:
+        """Sample a transform for ``cam`` (a pinhole Camera or a camera model)."""
         return self.build(cam, self.sample_params(rng))
 
     # -- dict in, dict out --------------------------------------------------
     def __call__(self, sample: dict, rng: np.random.Generator | None = None, key: int | None = None) -> dict:
         if not isinstance(sample, dict):
             raise TypeError(f"sample must be a dict, got {type(sample).__name__}")
+        if "camera_model" in sample:
+            return self._call_model(sample, rng, key)
         for k in ("image", "K"):
             if k not in sample:
                 raise ValueError(f"sample needs key {k!r} (has {sorted(sample)})")
@@ -212,10 +258,26 @@ class RandomCameraRotation:
         T = self.sample_transform(cam, rng)
         return apply(T, sample, free_axis=self.free_axis, chirality=self.chirality)
 
-    def __repr__(self) -> str:
-        return (f"RandomCameraRotation(yaw={self.yaw}, pitch={self.pitch}, roll={self.roll}, p={self.p}, "
+    def _call_model(self, sample: dict, rng: np.random.Generator | None, key: int | None) -> dict:
+        model = as_model(sample["camera_model"])
+        img = sample.get("image")
+        if isinstance(img, np.ndarray) and img.shape[:2] != (model.height, model.width):
+            raise ValueError(f"sample['image'] of shape {img.shape} does not match the camera model's "
+                             f"{model.width}x{model.height}")
+        if rng is None and key is not None:
+            rng = self.rng_for(key)
+        T = self.sample_transform(model, rng)
+        return apply(T, sample, free_axis=self.free_axis, chirality=self.chirality)
+
+    def _settings(self) -> str:
+        return (f"yaw={self.yaw}, pitch={self.pitch}, roll={self.roll}, p={self.p}, "
                 f"mirror={self.mirror}, canvas={self.canvas!r}, seed={self.seed}"
-                + ("" if self.output_size is None else f", output_size={self.output_size}") + ")")
+                + ("" if self.output_size is None else f", output_size={self.output_size}")
+                + ("" if self.output is None else f", output={self.output!r}")
+                + ("" if self.focal is None else f", focal={self.focal}"))
+
+    def __repr__(self) -> str:
+        return f"RandomCameraRotation({self._settings()})"
 
 
 # -- the paper's settings (the paper's settings) ------------------------------------------------

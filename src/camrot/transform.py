@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from functools import cached_property
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, overload
 
 import numpy as np
 
@@ -23,8 +23,12 @@ from .geometry.dense import (linear_parts, range_factor, resample_range_homograp
 from .geometry.homography import apply_homography, exact_flip, homography
 from .geometry.mirrors import (FREE_AXIS, MirrorAxis, check_chirality, check_free_axis, chirality_fix,
                                corner_permutation, mirror_matrix, mirrored_camera)
+from .geometry.models import CameraModel
 from .geometry.rotations import camera_rotation, is_rotation, orthonormality_error
 from .geometry.sampling import Interpolation, check_interpolation, inside_canvas
+
+if TYPE_CHECKING:
+    from .model_transform import ModelTransform
 
 Chirality = Literal["safe", "naive"]
 
@@ -103,12 +107,22 @@ def _stack(name: str, X: Any, shape: tuple[int, ...]) -> np.ndarray:
     return a
 
 
+def check_samples(samples: Any) -> int:
+    """``samples`` (points per box side or cuboid edge) as an int >= 2, or a ValueError naming it."""
+    if isinstance(samples, (bool, np.bool_)) or not isinstance(samples, (int, np.integer)) or samples < 2:
+        raise ValueError(f"samples must be an int >= 2, got {samples!r}")
+    return int(samples)
+
+
+#: Points per cuboid edge of the curved-edge 2D boxes (camera models; see ModelTransform.boxes2d_from_cuboids).
+EDGE_SAMPLES = 64
+
 # public names of the input checks, for the other transforms (camera models: camrot.model_transform)
 check_points, check_stack, check_padding = _points, _stack, _padding
 
 
 class CameraTransform:
-    """A camera rotation / mirror / linear map about the optical centre.
+    """A camera rotation / mirror / linear map about the optical centre: the pinhole :class:`camrot.Transform`.
 
     Attributes:
         A: (3, 3) point transform, X_dst = A @ X_src (camera frames): the paper's general linear
@@ -132,10 +146,18 @@ class CameraTransform:
         self.H_inv.setflags(write=False)
 
     # -- algebra ------------------------------------------------------------
-    def then(self, other: "CameraTransform") -> "CameraTransform":
-        """``self`` followed by ``other`` (whose source must be ``self.dst``): point transform other.A @ self.A."""
+    def then(self, other: Any) -> Any:
+        """``self`` followed by ``other`` (whose source must be ``self.dst``): point transform other.A @ self.A.
+
+        Two pinhole transforms compose into a :class:`CameraTransform`; followed by a camera-model
+        transform (:class:`~camrot.model_transform.ModelTransform`) the result is one, warped in one pass.
+        """
         if not isinstance(other, CameraTransform):
-            raise TypeError(f"then() takes a CameraTransform, got {type(other).__name__}")
+            from .model_transform import ModelTransform  # a camera-model transform after this one
+            if isinstance(other, ModelTransform):
+                return ModelTransform(self.A, self.src, self.dst).then(other)
+            raise TypeError(f"then() takes a camrot Transform (CameraTransform or ModelTransform), "
+                            f"got {type(other).__name__}")
         if not other.src.isclose(self.dst, atol=1e-6):
             raise ValueError(f"cannot compose: the second transform's source {other.src} is not this "
                              f"transform's destination {self.dst}")
@@ -452,12 +474,15 @@ class CameraTransform:
         m = _padding(mask, len(p))
         return out, front & inside if m is None else front & inside & m
 
-    def apply_boxes2d(self, boxes: Any, clip: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    def apply_boxes2d(self, boxes: Any, clip: bool = True, samples: int = 32) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned 2D boxes [u0, v0, u1, v1] (N, 4) -> (boxes', visible).
 
         A *loose* bound: the box of the four warped corners contains the warped object, but
         is not its tight box. Prefer :meth:`boxes2d_from_cuboids` when a 3D box exists.
+        ``samples`` (points per side, for camera models whose sides curve) is checked and
+        unused: a homography keeps sides straight, so the four corners are exact.
         """
+        check_samples(samples)
         b = _points("boxes", boxes, 4)
         c = np.stack([b[:, [0, 1]], b[:, [2, 1]], b[:, [2, 3]], b[:, [0, 3]]], 1).reshape(-1, 2)
         uv, w = apply_homography(self.H, c)
@@ -471,12 +496,14 @@ class CameraTransform:
         return out, visible
 
     def boxes2d_from_cuboids(self, R_obj: Any, center: Any, size: Any, near: float = 0.05,
-                             clip: bool = True) -> tuple[np.ndarray, np.ndarray]:
+                             clip: bool = True, samples: int = EDGE_SAMPLES) -> tuple[np.ndarray, np.ndarray]:
         """2D boxes of cuboids *already in the destination frame* (e.g. from :meth:`apply_cuboids`).
 
         Tight box of the projected corners, with edges clipped at z = ``near`` metres (> 0); NaN and
-        ``in_front=False`` where the whole cuboid is behind that plane.
+        ``in_front=False`` where the whole cuboid is behind that plane. ``samples`` (points per edge,
+        for camera models) is checked and unused: pinhole edges stay straight, the corners are exact.
         """
+        check_samples(samples)
         near = real_number("near", near, positive=True)
         corners = cuboid_corners(_stack("R_obj", R_obj, (3, 3)), _stack("center", center, (3,)),
                                  _stack("size", size, (3,)))
@@ -488,21 +515,64 @@ class CameraTransform:
 
 # -- factories ----------------------------------------------------------------
 
+def _check_camera(cam: Any) -> None:
+    if not isinstance(cam, (Camera, CameraModel)):
+        raise TypeError(f"cam must be a camrot.Camera or a camera model (camrot.geometry.models.CameraModel), "
+                        f"got {type(cam).__name__}")
+
+
+@overload
 def rotation(cam: Camera, yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0,
              canvas: CanvasPolicy | Camera = "expand", max_canvas: float = DEFAULT_MAX_CANVAS,
-             on_overflow: Overflow = "error", R: Any = None, output_size: Any = None) -> CameraTransform:
+             on_overflow: Overflow = "error", R: Any = None, output_size: Any = None,
+             output: None = None, focal: None = None) -> CameraTransform: ...
+@overload
+def rotation(cam: CameraModel, yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0,
+             canvas: CanvasPolicy | Camera | CameraModel = "expand", max_canvas: float = DEFAULT_MAX_CANVAS,
+             on_overflow: Overflow = "error", R: Any = None, output_size: Any = None,
+             output: Any = None, focal: float | None = None) -> "ModelTransform": ...
+@overload
+def rotation(cam: Camera | CameraModel, yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0,
+             canvas: CanvasPolicy | Camera | CameraModel = "expand", max_canvas: float = DEFAULT_MAX_CANVAS,
+             on_overflow: Overflow = "error", R: Any = None, output_size: Any = None,
+             output: Any = None, focal: float | None = None) -> "CameraTransform | ModelTransform": ...
+
+
+def rotation(cam: Camera | CameraModel, yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0,
+             canvas: CanvasPolicy | Camera | CameraModel = "expand", max_canvas: float = DEFAULT_MAX_CANVAS,
+             on_overflow: Overflow = "error", R: Any = None, output_size: Any = None,
+             output: Any = None, focal: float | None = None) -> "CameraTransform | ModelTransform":
     """Rotate the camera about its optical centre (angles in degrees, conventions.md: camera motion signs).
+
+    The one entry point for every camera: a pinhole :class:`Camera` gives a :class:`CameraTransform`
+    (one homography); a camera model of :mod:`camrot.geometry.models` (fisheye, distortion, ...), or an
+    ``output`` model, gives a :class:`~camrot.model_transform.ModelTransform` (ray maps;
+    docs/camera_models.md). Both are a :class:`camrot.Transform`.
 
     +yaw turns right, +pitch tilts up, +roll rolls clockwise (seen from behind). Pass ``R``
     (a (3,3) point transform in SO(3)) instead of angles to use an explicit rotation.
     ``canvas``: ``'expand'`` (default; the paper's padding + principal-point realignment),
-    ``'same'`` (K' = K, a crop), ``'valid'`` (no padding), or an explicit destination Camera.
+    ``'same'`` (K' = K, a crop), ``'valid'`` (no padding), or an explicit destination Camera
+    (or camera model).
     ``output_size``: (W, H) ints, or None (the canvas' own size): the chosen canvas is fitted
     into exactly W x H pixels by a uniform scale and centred padding, folded into K'
     (:func:`camrot.geometry.canvas.fit_camera`), in the same single warp.
+    ``output`` (camera models): the destination model: None / ``'same'`` (the source's model),
+    ``'pinhole'`` (an undistorted pinhole of ``focal`` px, default the source's focal at the axis:
+    rotation and rectification in one warp) or a CameraModel. ``focal`` is refused unless
+    ``output='pinhole'``.
     """
-    if not isinstance(cam, Camera):
-        raise TypeError(f"cam must be a camrot.Camera, got {type(cam).__name__}")
+    if output is None and focal is None and isinstance(cam, Camera) and not isinstance(canvas, CameraModel):
+        return _rotation(cam, yaw, pitch, roll, canvas, max_canvas, on_overflow, R, output_size)
+    _check_camera(cam)
+    from .model_transform import _model_rotation  # the ray-map path (it imports this module)
+    return _model_rotation(cam, yaw, pitch, roll, canvas=canvas, output=output, focal=focal,
+                           max_canvas=max_canvas, on_overflow=on_overflow, R=R, output_size=output_size)
+
+
+def _rotation(cam: Camera, yaw: float, pitch: float, roll: float, canvas: CanvasPolicy | Camera,
+              max_canvas: float, on_overflow: Overflow, R: Any, output_size: Any) -> CameraTransform:
+    """The pinhole rotation: one homography."""
     if R is None:
         for name, v in (("yaw", yaw), ("pitch", pitch), ("roll", roll)):
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) \
@@ -516,15 +586,26 @@ def rotation(cam: Camera, yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.
     return CameraTransform(A, cam, make_canvas(cam, A, canvas, max_canvas, on_overflow, output_size))
 
 
-def mirror(cam: Camera, axis: MirrorAxis = "horizontal") -> CameraTransform:
+@overload
+def mirror(cam: Camera, axis: MirrorAxis = "horizontal") -> CameraTransform: ...
+@overload
+def mirror(cam: CameraModel, axis: MirrorAxis = "horizontal") -> "ModelTransform": ...
+
+
+def mirror(cam: Camera | CameraModel, axis: MirrorAxis = "horizontal") -> "CameraTransform | ModelTransform":
     """Mirror the image (``np.fliplr`` for 'horizontal', ``np.flipud`` for 'vertical').
 
     Point transform diag(-1,1,1) / diag(1,-1,1); the new camera has cx' = W-1-cx (or
     cy' = H-1-cy) and negated skew. A vertical mirror turns gravity upside down.
+    A camera model's mirror is :meth:`~camrot.geometry.models.CameraModel.mirrored` (its odd
+    coefficients flipped too), so the warp is the exact pixel flip where the model is symmetric.
     """
-    if not isinstance(cam, Camera):
-        raise TypeError(f"cam must be a camrot.Camera, got {type(cam).__name__}")
-    return CameraTransform(mirror_matrix(axis), cam, mirrored_camera(cam, axis))
+    if isinstance(cam, Camera):
+        return CameraTransform(mirror_matrix(axis), cam, mirrored_camera(cam, axis))
+    _check_camera(cam)
+    from .model_transform import ModelTransform
+    M = mirror_matrix(axis)
+    return ModelTransform(M, cam, cam.mirrored(axis))
 
 
 def linear(cam: Camera, A: Any, canvas: CanvasPolicy | Camera = "expand",
@@ -535,12 +616,25 @@ def linear(cam: Camera, A: Any, canvas: CanvasPolicy | Camera = "expand",
     Points, pixels and images follow exactly; cuboids are refused unless A is a scaled rotation or reflection.
     ``canvas``, ``output_size``: as :func:`rotation`.
     """
+    if isinstance(cam, CameraModel):
+        raise TypeError(f"cam: general linear maps (shears, scales) take a pinhole camrot.Camera, got a "
+                        f"{type(cam).__name__} camera model; rotate it with camrot.rotation(model, R=...) "
+                        "or mirror it with camrot.mirror")
     A = _as_matrix("A", A, (3, 3))
     if abs(np.linalg.det(A)) < 1e-12:
         raise ValueError(f"A must be invertible, got {A.tolist()}")
     return CameraTransform(A, cam, make_canvas(cam, A, canvas, max_canvas, on_overflow, output_size))
 
 
-def identity(cam: Camera) -> CameraTransform:
-    """The identity transform on ``cam`` (same camera, same canvas)."""
+@overload
+def identity(cam: Camera) -> CameraTransform: ...
+@overload
+def identity(cam: CameraModel) -> "ModelTransform": ...
+
+
+def identity(cam: Camera | CameraModel) -> "CameraTransform | ModelTransform":
+    """The identity transform on ``cam`` (same camera, same canvas), a pinhole Camera or a camera model."""
+    if isinstance(cam, CameraModel):
+        from .model_transform import ModelTransform
+        return ModelTransform(np.eye(3), cam, cam)
     return CameraTransform(np.eye(3), cam, cam)
