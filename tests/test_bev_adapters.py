@@ -6,36 +6,28 @@ that framework rebuilds them) land where H moves their old projections; labels e
 from __future__ import annotations
 
 import copy
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from _bev_inputs import bevdet_cams, bevdet_lidar2img, bevfusion_inputs, nuscenes_sample, petr_inputs, sample_rig
+
 from camrot.adapters.bev import bevdet, bevfusion, petr
 from camrot.geometry import apply_homography
-from camrot.geometry.rig import matrix_to_quaternion, quaternion_to_matrix, rotation4, transform_points
-from camrot.io.nuscenes import CAMERAS, load_sample
-from camrot.rig import RandomRigRotation, Rig, rig_rotation
+from camrot.geometry.rig import rotation4, transform_points
+from camrot.io.nuscenes import CAMERAS
+from camrot.rig import RandomRigRotation, rig_rotation
 
-DATA = Path(__file__).parent / "data" / "nuscenes_demo"
 ANGLES = {"CAM_FRONT": (6.0, 4.0, -5.0), "CAM_BACK_RIGHT": (-7.0, 2.0, 3.0)}
 
 
 @pytest.fixture(scope="module")
 def sample():
-    return load_sample(DATA)
+    return nuscenes_sample()
 
 
 def _rig_T(sample, output_size=(1600, 900)):
-    return rig_rotation(Rig.from_sample({"cameras": {n: {"image": d["image"], "K": d["K"]}
-                                                     for n, d in sample["cameras"].items()}}), ANGLES,
-                        output_size=output_size)
-
-
-def _K4(K):
-    M = np.eye(4)
-    M[:3, :3] = K
-    return M
+    return rig_rotation(sample_rig(sample), ANGLES, output_size=output_size)
 
 
 def _points_follow(sample, T, P_old, P_new, name):
@@ -50,11 +42,7 @@ def _points_follow(sample, T, P_old, P_new, name):
 
 
 def _bevfusion_results(sample):
-    c = [sample["cameras"][n] for n in CAMERAS]
-    return {"img": [d["image"] for d in c], "camera_intrinsics": [_K4(d["K"]) for d in c],
-            "lidar2camera": [d["lidar2cam"] for d in c], "camera2lidar": [np.linalg.inv(d["lidar2cam"]) for d in c],
-            "camera2ego": [d["cam2ego"] for d in c], "lidar2image": [d["lidar2img"] for d in c],
-            "cam_names": list(CAMERAS), "lidar_aug_matrix": np.eye(4), "img_aug_matrix": [np.eye(4)] * 6}
+    return {**bevfusion_inputs(sample), "cam_names": list(CAMERAS), "img_aug_matrix": [np.eye(4)] * 6}
 
 
 def test_bevfusion(sample):
@@ -109,18 +97,7 @@ def test_bevfusion_pil_and_policy(sample):
 
 
 def _petr_results(sample, with_3d=True):
-    c = [sample["cameras"][n] for n in CAMERAS]
-    b = sample["boxes_3d"].copy()
-    b[:, 2] -= b[:, 5] / 2   # mmdet3d 0.x LiDARInstance3DBoxes: bottom centre
-    res = {"img": [d["image"] for d in c], "intrinsics": [_K4(d["K"]) for d in c],
-           "extrinsics": [d["lidar2cam"].T for d in c], "lidar2img": [d["lidar2img"] for d in c],
-           "gt_bboxes": [d["instances"]["bbox"].astype(np.float32) for d in c],
-           "centers2d": [d["instances"]["center_2d"].astype(np.float32) for d in c],
-           "depths": [d["instances"]["depth"].astype(np.float32) for d in c],
-           "gt_labels": [d["instances"]["bbox_label"] for d in c], "cam_names": list(CAMERAS)}
-    if with_3d:
-        res["gt_bboxes_3d"], res["gt_labels_3d"] = b, sample["objects"]["bbox_label_3d"]
-    return res
+    return {**petr_inputs(sample, "rows", with_3d), "cam_names": list(CAMERAS)}
 
 
 def test_petr(sample):
@@ -177,27 +154,12 @@ def test_petr_layout_errors(sample):
 
 
 def test_bevdet(sample):
-    cams = {}
-    for n in CAMERAS:
-        d = sample["cameras"][n]
-        c2l = np.linalg.inv(d["lidar2cam"])
-        cams[n] = {"data_path": d["img_path"], "cam_intrinsic": d["K"],
-                   "sensor2ego_rotation": matrix_to_quaternion(d["cam2ego"][:3, :3]).tolist(),
-                   "sensor2ego_translation": d["cam2ego"][:3, 3].tolist(),
-                   "sensor2lidar_rotation": c2l[:3, :3], "sensor2lidar_translation": c2l[:3, 3],
-                   "ego2global_rotation": [1.0, 0.0, 0.0, 0.0], "ego2global_translation": [0.0, 0.0, 0.0]}
+    cams = bevdet_cams(sample, ego2global=np.eye(4))
     res = {"curr": {"cams": cams, "lidar2ego_rotation": [1.0, 0, 0, 0]}, "cam_names": list(CAMERAS),
            "camrot_images": {n: sample["cameras"][n]["image"] for n in CAMERAS}}
     before = copy.deepcopy(res)
     T = _rig_T(sample, output_size=None)
     out = bevdet(res, T)
-
-    def bevdet_lidar2img(info, lidar2ego):   # PointToMultiViewDepth's chain, from the raw values
-        c2e = np.eye(4)
-        c2e[:3, :3] = quaternion_to_matrix(info["sensor2ego_rotation"])
-        c2e[:3, 3] = info["sensor2ego_translation"]
-        return _K4(info["cam_intrinsic"]) @ np.linalg.inv(c2e) @ lidar2ego
-
     for n in CAMERAS:
         new, old = out["curr"]["cams"][n], res["curr"]["cams"][n]
         _points_follow(sample, T, bevdet_lidar2img(old, sample["lidar2ego"]),
@@ -272,15 +234,7 @@ def test_float32_intrinsics_against_a_float64_rig(sample):
 
 
 def _bevdet_res(sample):
-    cams = {}
-    for n in CAMERAS:
-        d = sample["cameras"][n]
-        c2l = np.linalg.inv(d["lidar2cam"])
-        cams[n] = {"data_path": d["img_path"], "cam_intrinsic": d["K"],
-                   "sensor2ego_rotation": matrix_to_quaternion(d["cam2ego"][:3, :3]).tolist(),
-                   "sensor2ego_translation": d["cam2ego"][:3, 3].tolist(),
-                   "sensor2lidar_rotation": c2l[:3, :3], "sensor2lidar_translation": c2l[:3, 3]}
-    return {"curr": {"cams": cams}, "cam_names": list(CAMERAS),
+    return {"curr": {"cams": bevdet_cams(sample)}, "cam_names": list(CAMERAS),
             "camrot_images": {n: sample["cameras"][n]["image"] for n in CAMERAS}}
 
 

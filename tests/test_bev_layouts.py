@@ -8,40 +8,29 @@ no-augmentation floor (the same pipeline with every camera left alone). Labels: 
 """
 from __future__ import annotations
 
-from pathlib import Path
-
 import cv2
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from _bev_inputs import bevdet_cams, bevfusion_inputs, nuscenes_sample, petr_inputs, sample_rig
+
 from camrot.adapters.bev import bevdet, bevdepth, bevformer, bevfusion, petr, sparse4d
 from camrot.geometry import apply_homography
-from camrot.geometry.rig import matrix_to_quaternion, quaternion_to_matrix, rotation4, transform_points
-from camrot.io.nuscenes import CAMERAS, load_sample
+from camrot.geometry.rig import intrinsics4, matrix_to_quaternion, quaternion_to_matrix, rotation4, transform_points
+from camrot.io.nuscenes import CAMERAS
 from camrot.rig import RandomRigRotation, Rig, RigTransform, rig_rotation
 
 Image = pytest.importorskip("PIL.Image")
 
-DATA = Path(__file__).parent / "data" / "nuscenes_demo"
 ANGLES = {"CAM_FRONT": (6.0, 4.0, -5.0), "CAM_FRONT_RIGHT": (-5.0, -3.0, 4.0), "CAM_BACK_RIGHT": (-7.0, 2.0, 3.0)}
 FLOOR_MARGIN = 2.0  # grey levels above the no-augmentation floor
 
 
 @pytest.fixture(scope="module")
 def sample():
-    return load_sample(DATA)
-
-
-def _rig(sample):
-    return Rig.from_sample({"cameras": {n: {"image": d["image"], "K": d["K"]} for n, d in sample["cameras"].items()}})
-
-
-def _K4(K):
-    M = np.eye(4)
-    M[:3, :3] = K
-    return M
+    return nuscenes_sample()
 
 
 def _bilinear(img, uv):
@@ -95,13 +84,9 @@ def image_aug3d(data, final_dim=(256, 704), resize_lim=(0.38, 0.55), bot_pct_lim
 
 
 def _bevfusion_results(sample):
-    c = [sample["cameras"][n] for n in CAMERAS]
-    f32 = np.float32
-    return {"img": [Image.fromarray(d["image"]) for d in c], "camera_intrinsics": [_K4(d["K"]).astype(f32) for d in c],
-            "lidar2camera": [d["lidar2cam"].astype(f32) for d in c],
-            "camera2lidar": [np.linalg.inv(d["lidar2cam"]).astype(f32) for d in c],
-            "camera2ego": [d["cam2ego"].astype(f32) for d in c], "lidar2image": [d["lidar2img"].astype(f32) for d in c],
-            "image_paths": [d["img_path"] for d in c], "lidar_aug_matrix": np.eye(4),
+    res = bevfusion_inputs(sample, np.float32)   # BEVFusion's loader: float32 matrices, PIL images
+    return {**res, "img": [Image.fromarray(a) for a in res["img"]],
+            "image_paths": [sample["cameras"][n]["img_path"] for n in CAMERAS],
             "ori_shape": (1600, 900), "img_shape": (1600, 900), "pad_shape": (1600, 900)}
 
 
@@ -122,7 +107,7 @@ def _post(M4):
 
 def test_bevfusion_then_imageaug3d(sample):
     res = _bevfusion_results(sample)
-    floor = _bevfusion_errors(sample, res, bevfusion(res, RigTransform(_rig(sample))))
+    floor = _bevfusion_errors(sample, res, bevfusion(res, RigTransform(sample_rig(sample))))
     aug = RandomRigRotation(yaw=8, pitch=4, roll=6, seed=0)   # the README's canvas="expand"
     out = bevfusion(res, aug, key=3)
     assert all(x.size == (1600, 900) for x in out["img"])
@@ -130,7 +115,7 @@ def test_bevfusion_then_imageaug3d(sample):
     assert any(out["camrot"][n]["applied"] for n in CAMERAS)
     _check_floor(_bevfusion_errors(sample, res, out), floor)
     # a float64 rig drawn from the sample's (float64) K and the float32 camera_intrinsics: accepted
-    T = rig_rotation(_rig(sample), ANGLES, output_size=(1600, 900))
+    T = rig_rotation(sample_rig(sample), ANGLES, output_size=(1600, 900))
     out = bevfusion(res, T)
     _check_floor(_bevfusion_errors(sample, res, out), floor)
     for i, n in enumerate(CAMERAS):
@@ -138,13 +123,13 @@ def test_bevfusion_then_imageaug3d(sample):
 
 
 def projection(T, n, sample):
-    return _K4(T[n].dst.K) @ rotation4(T[n].R) @ sample["cameras"][n]["lidar2cam"]
+    return intrinsics4(T[n].dst.K) @ rotation4(T[n].R) @ sample["cameras"][n]["lidar2cam"]
 
 
 def test_bevfusion_expanded_canvas_with_the_stale_ori_shape_is_what_goes_wrong(sample):
     """The failure the default guards against: expanded canvases, ImageAug3D resizing from the old (1600, 900)."""
     res = _bevfusion_results(sample)
-    T = rig_rotation(_rig(sample), ANGLES)          # canvas="expand", no output size
+    T = rig_rotation(sample_rig(sample), ANGLES)          # canvas="expand", no output size
     with pytest.raises(ValueError, match="CAM_FRONT.*ImageAug3D.*output_size=\\(1600, 900\\)"):
         bevfusion(res, T)
     with pytest.raises(ValueError, match="'ori_shape' is one \\(W, H\\) for all cameras"):
@@ -194,15 +179,7 @@ def resize_crop_flip_rot_image(results, **kw):
 
 def _streampetr_results(sample):
     c = [sample["cameras"][n] for n in CAMERAS]
-    b = sample["boxes_3d"].copy()
-    b[:, 2] -= b[:, 5] / 2   # LiDARInstance3DBoxes: bottom centre
-    return {"img": [d["image"] for d in c], "intrinsics": [_K4(d["K"]) for d in c],
-            "extrinsics": [d["lidar2cam"] for d in c], "lidar2img": [d["lidar2img"] for d in c],
-            "gt_bboxes": [d["instances"]["bbox"].astype(np.float32) for d in c],
-            "centers2d": [d["instances"]["center_2d"].astype(np.float32) for d in c],
-            "depths": [d["instances"]["depth"].astype(np.float32) for d in c],
-            "gt_labels": [d["instances"]["bbox_label"] for d in c], "img_filename": [d["img_path"] for d in c],
-            "gt_bboxes_3d": b, "gt_labels_3d": sample["objects"]["bbox_label_3d"],
+    return {**petr_inputs(sample, "columns"), "img_filename": [d["img_path"] for d in c],
             "img_shape": [d["image"].shape for d in c]}
 
 
@@ -215,7 +192,7 @@ def test_streampetr_then_resize_crop_flip_rot_image(sample):
         return {n: colour_error(X, sample["cameras"][n]["image"], res["lidar2img"][i], after["img"][i],
                                 after["lidar2img"][i]) for i, n in enumerate(CAMERAS)}, after
 
-    floor, _ = errors(petr(res, RigTransform(_rig(sample)), box_layout="1.0"))
+    floor, _ = errors(petr(res, RigTransform(sample_rig(sample)), box_layout="1.0"))
     out = petr(res, RandomRigRotation(yaw=8, pitch=4, roll=6, seed=1), key=0, box_layout="1.0")
     assert all(np.asarray(x).shape == (900, 1600, 3) for x in out["img"])
     assert out["img_shape"] == [(900, 1600, 3)] * 6
@@ -223,8 +200,8 @@ def test_streampetr_then_resize_crop_flip_rot_image(sample):
     _check_floor(err, floor)
     # the failure the default guards against: expanded canvases resized from the config's 1600x900
     with pytest.raises(ValueError, match="ResizeCropFlipRotImage"):
-        petr(res, rig_rotation(_rig(sample), ANGLES), box_layout="1.0")
-    stale, _ = errors(petr(res, rig_rotation(_rig(sample), ANGLES), box_layout="1.0", output_size=None))
+        petr(res, rig_rotation(sample_rig(sample), ANGLES), box_layout="1.0")
+    stale, _ = errors(petr(res, rig_rotation(sample_rig(sample), ANGLES), box_layout="1.0", output_size=None))
     assert min(stale[n] for n in ANGLES) > 15
     # labels after the step: centers2d = the final lidar2img's projection of the LiDAR box centres
     for i, n in enumerate(CAMERAS):
@@ -240,7 +217,7 @@ def test_petr_0x_box_layout(sample):
     res = _streampetr_results(sample)
     b = res["gt_bboxes_3d"]
     old = np.concatenate([b[:, :3], b[:, [4, 3, 5]], -b[:, 6:7] - np.pi / 2], 1)
-    T = rig_rotation(_rig(sample), ANGLES, output_size=(1600, 900))
+    T = rig_rotation(sample_rig(sample), ANGLES, output_size=(1600, 900))
     ref = petr(res, T, box_layout="1.0")
     out = petr({**res, "gt_bboxes_3d": old}, T, box_layout="0.x")
     wrong = petr({**res, "gt_bboxes_3d": old}, T, box_layout="1.0")
@@ -284,8 +261,8 @@ def test_sparse4d_then_resize_crop_flip_image(sample):
         return {n: colour_error(X, c[i]["image"], res["lidar2img"][i], after["img"][i], after["lidar2img"][i])
                 for i, n in enumerate(CAMERAS)}
 
-    floor = errors(sparse4d(res, RigTransform(_rig(sample))))
-    T = rig_rotation(_rig(sample), ANGLES, output_size=(1600, 900))
+    floor = errors(sparse4d(res, RigTransform(sample_rig(sample))))
+    T = rig_rotation(sample_rig(sample), ANGLES, output_size=(1600, 900))
     out = sparse4d(res, T)
     _check_floor(errors(out), floor)
     assert out["img_shape"] == (900, 1600, 3, 6)
@@ -319,9 +296,9 @@ def test_bevformer_maptr_then_random_scale(sample):
     l2e = sample["lidar2ego"]
     # MapTR's get_data_info (hustvl/MapTR projects/mmdet3d_plugin/datasets/nuscenes_map_dataset.py)
     res = {"img": [d["image"] for d in c], "lidar2img": [d["lidar2img"] for d in c],
-           "cam_intrinsic": [_K4(d["K"]) for d in c], "lidar2cam": [d["lidar2cam"] for d in c],
+           "cam_intrinsic": [intrinsics4(d["K"]) for d in c], "lidar2cam": [d["lidar2cam"] for d in c],
            "camera2ego": [d["cam2ego"].astype(np.float32) for d in c],
-           "camera_intrinsics": [_K4(d["K"]).astype(np.float32) for d in c], "lidar2ego": l2e.astype(np.float32),
+           "camera_intrinsics": [intrinsics4(d["K"]).astype(np.float32) for d in c], "lidar2ego": l2e.astype(np.float32),
            "img_filename": [d["img_path"] for d in c], "img_shape": [d["image"].shape for d in c]}
     X = sample["points"][:, :3].astype(np.float64)
 
@@ -330,8 +307,8 @@ def test_bevformer_maptr_then_random_scale(sample):
         return {n: colour_error(X, c[i]["image"], res["lidar2img"][i], after["img"][i], after["lidar2img"][i])
                 for i, n in enumerate(CAMERAS)}, after
 
-    floor, _ = errors(bevformer(res, RigTransform(_rig(sample))))
-    T = rig_rotation(_rig(sample), ANGLES, output_size=(1600, 900))
+    floor, _ = errors(bevformer(res, RigTransform(sample_rig(sample))))
+    T = rig_rotation(sample_rig(sample), ANGLES, output_size=(1600, 900))
     out = bevformer(res, T)
     err, after = errors(out)
     _check_floor(err, floor)
@@ -392,13 +369,13 @@ def bevdepth_mats(cam_infos, cam):
         ss2se, se2g = _rt(fr[cam]["calibrated_sensor"]), _rt(fr[cam]["ego_pose"])
         s2s.append(np.linalg.inv(ke2ks @ g2ke @ se2g @ ss2se))
         s2e.append(g2ke @ se2g @ ss2se)
-        K.append(_K4(np.asarray(fr[cam]["calibrated_sensor"]["camera_intrinsic"])))
+        K.append(intrinsics4(np.asarray(fr[cam]["calibrated_sensor"]["camera_intrinsic"])))
     return s2e, s2s, K
 
 
 def bevdepth_lidar2img(lidar_calib, lidar_pose, cam_info):
     """get_lidar_depth's chain: lidar -> ego -> global -> camera ego -> camera -> image."""
-    return (_K4(np.asarray(cam_info["calibrated_sensor"]["camera_intrinsic"]))
+    return (intrinsics4(np.asarray(cam_info["calibrated_sensor"]["camera_intrinsic"]))
             @ np.linalg.inv(_rt(cam_info["calibrated_sensor"])) @ np.linalg.inv(_rt(cam_info["ego_pose"]))
             @ lidar_pose @ lidar_calib)
 
@@ -407,7 +384,7 @@ def test_bevdepth_key_frame_and_sweeps(sample):
     frames = _bevdepth_infos(sample, moved=(0.8, 0.01))
     res = {"cam_infos": frames, "camrot_images": [{n: sample["cameras"][n]["image"] for n in CAMERAS}] * 2,
            "cams": np.array(CAMERAS)}
-    T = rig_rotation(_rig(sample), ANGLES, output_size=(1600, 900))
+    T = rig_rotation(sample_rig(sample), ANGLES, output_size=(1600, 900))
     out = bevdepth(res, T)
     X = sample["points"][:, :3].astype(np.float64)
     for n in CAMERAS:
@@ -439,7 +416,7 @@ def test_bevdepth_key_frame_and_sweeps(sample):
 def test_bevdepth_errors(sample):
     frames = _bevdepth_infos(sample)
     imgs = [{n: sample["cameras"][n]["image"] for n in CAMERAS}] * 2
-    T = rig_rotation(_rig(sample), ANGLES, output_size=(1600, 900))
+    T = rig_rotation(sample_rig(sample), ANGLES, output_size=(1600, 900))
     with pytest.raises(ValueError, match="one \\{camera: image\\} dict per frame"):
         bevdepth({"cam_infos": frames, "camrot_images": imgs[:1]}, T)
     bad = [dict(f) for f in frames]
@@ -474,25 +451,9 @@ def prepare_image_inputs(results, input_size=(256, 704), crop_h=(0.0, 0.0)):
 
 
 def bevdet_results(sample):
-    cams = {}
-    for n in CAMERAS:
-        d = sample["cameras"][n]
-        c2l = np.linalg.inv(d["lidar2cam"])
-        cams[n] = {"data_path": d["img_path"], "cam_intrinsic": d["K"],
-                   "sensor2ego_rotation": matrix_to_quaternion(d["cam2ego"][:3, :3]).tolist(),
-                   "sensor2ego_translation": d["cam2ego"][:3, 3].tolist(),
-                   "sensor2lidar_rotation": c2l[:3, :3], "sensor2lidar_translation": c2l[:3, 3],
-                   "ego2global_rotation": matrix_to_quaternion(sample["ego2global"][:3, :3]).tolist(),
-                   "ego2global_translation": sample["ego2global"][:3, 3].tolist()}
-    return {"curr": {"cams": cams}, "cam_names": np.array(CAMERAS),   # a numpy array of names is accepted
+    return {"curr": {"cams": bevdet_cams(sample, ego2global=sample["ego2global"])},
+            "cam_names": np.array(CAMERAS),   # a numpy array of names is accepted
             "camrot_images": {n: sample["cameras"][n]["image"] for n in CAMERAS}}
-
-
-def bevdet_lidar2img(info, lidar2ego):
-    c2e = np.eye(4)
-    c2e[:3, :3] = quaternion_to_matrix(info["sensor2ego_rotation"])
-    c2e[:3, 3] = info["sensor2ego_translation"]
-    return _K4(info["cam_intrinsic"]) @ np.linalg.inv(c2e) @ lidar2ego
 
 
 def _lidar2cam(info):
@@ -505,15 +466,15 @@ def _lidar2cam(info):
 def test_bevdet_then_prepare_image_inputs(sample):
     res = bevdet_results(sample)
     X = sample["points"][:, :3].astype(np.float64)
-    T = rig_rotation(_rig(sample), ANGLES)   # BEVDet reads each image's own size: expanded canvases are fine
+    T = rig_rotation(sample_rig(sample), ANGLES)   # BEVDet reads each image's own size: expanded canvases are fine
 
     def errors(out):
         got = prepare_image_inputs(out)
         return {n: colour_error(X, sample["cameras"][n]["image"], sample["cameras"][n]["lidar2img"], got[n][0],
-                                _K4(out["curr"]["cams"][n]["cam_intrinsic"]) @ _lidar2cam(out["curr"]["cams"][n]),
+                                intrinsics4(out["curr"]["cams"][n]["cam_intrinsic"]) @ _lidar2cam(out["curr"]["cams"][n]),
                                 post=_post(got[n][1])) for n in CAMERAS}
 
-    floor = errors(bevdet(res, RigTransform(_rig(sample)), images_as_files=True))
+    floor = errors(bevdet(res, RigTransform(sample_rig(sample)), images_as_files=True))
     out = bevdet(res, T, images_as_files=True)
     _check_floor(errors(out), floor)
     _check_floor(errors(out), floor)   # the in-memory files read again
@@ -534,7 +495,7 @@ def test_layouts_exact_for_any_turn_and_output_size(angles, size):
     names = ["CAM_FRONT", "CAM_BACK"]
     rig = Rig.from_sample({"cameras": {n: {"image": im, "K": K} for n, im in zip(names, imgs)}})
     T = rig_rotation(rig, dict(zip(names, angles)), output_size=size)
-    res = {"img": imgs, "lidar2img": [_K4(K) @ e for e in E], "cam_intrinsic": [K.copy(), K.copy()],
+    res = {"img": imgs, "lidar2img": [intrinsics4(K) @ e for e in E], "cam_intrinsic": [K.copy(), K.copy()],
            "cam_names": names}
     out = sparse4d(res, T, output_size=size)
     X = rng.uniform(-20, 20, (500, 3))
@@ -545,7 +506,7 @@ def test_layouts_exact_for_any_turn_and_output_size(angles, size):
         ok = (p0[:, 2] > 0.5) & (p1[:, 2] > 0.5)
         uvH, _ = apply_homography(T[n].H, p0[ok, :2] / p0[ok, 2:])
         np.testing.assert_allclose(uvH, p1[ok, :2] / p1[ok, 2:], rtol=1e-9, atol=1e-7)
-    bf = bevfusion({"img": imgs, "camera_intrinsics": [_K4(K)] * 2, "lidar2camera": E,
+    bf = bevfusion({"img": imgs, "camera_intrinsics": [intrinsics4(K)] * 2, "lidar2camera": E,
                     "camera2lidar": [np.linalg.inv(e) for e in E], "camera2ego": E,
                     "lidar2image": res["lidar2img"], "cam_names": names, "ori_shape": (160, 90)}, T, output_size=size)
     assert bf["ori_shape"] == size

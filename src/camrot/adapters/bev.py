@@ -39,7 +39,6 @@ transform ``R``, ``H``, ``K_src``, ``K_dst`` and the source and destination shap
 from __future__ import annotations
 
 import io
-import operator
 import re
 import zlib
 from typing import Any, Callable, Literal, Mapping, Sequence
@@ -51,7 +50,7 @@ from ..geometry.cuboids import clip_boxes
 from ..geometry.rig import (intrinsics4, is_rigid, lidar_boxes_to_cuboids, matrix_to_quaternion, projection_matrix,
                             quaternion_to_matrix, rigid_error, transform_cuboids, transform_points)
 from ..geometry.yaw import yaw_only_fit_camera
-from ..rig import MATCH_TOL, RandomRigRotation, Rig, RigTransform, camera_labels, moved_pixel_depth
+from ..rig import MATCH_TOL, RandomRigRotation, Rig, RigTransform, camera_labels, check_key, moved_pixel_depth
 from ..transform import rotation
 
 __all__ = ["bevfusion", "petr", "bevdet", "bevdepth", "sparse4d", "bevformer", "sequence_key", "RECORD_KEY"]
@@ -70,21 +69,9 @@ def sequence_key(scene: Any, index: Any, per_scene: bool = False) -> int:
     streaming memory need). Deterministic across processes."""
     if isinstance(scene, (bool, np.bool_)) or not isinstance(scene, (str, int, np.integer)):
         raise TypeError(f"key: the scene of (scene, index) must be a str or int, got {scene!r}")
-    idx = _int_key(index, "key: the index of (scene, index)")
+    idx = check_key(index, "key: the index of (scene, index)")
     s = zlib.crc32(f"{type(scene).__name__}:{scene}".encode())
     return (s << 32) | (0 if per_scene else idx + 1)
-
-
-def _int_key(key: Any, name: str = "key") -> int:
-    if isinstance(key, (bool, np.bool_, str, bytes, float, np.floating)):
-        raise TypeError(f"{name} must be a non-negative int, got {key!r}")
-    try:
-        k = operator.index(key)
-    except TypeError:
-        raise TypeError(f"{name} must be a non-negative int or (scene, index), got {key!r}") from None
-    if k < 0:
-        raise ValueError(f"{name} must be >= 0, got {k}")
-    return int(k)
 
 
 def _check_key(key: Any, per_scene: bool) -> int | None:
@@ -98,7 +85,7 @@ def _check_key(key: Any, per_scene: bool) -> int | None:
         return sequence_key(key[0], key[1], per_scene)
     if per_scene:
         raise ValueError(f"per_scene=True needs key=(scene, index), got {key!r}")
-    return _int_key(key)
+    return check_key(key)
 
 
 def _check_output_size(layout: str, output_size: Any) -> OutputSize:
