@@ -4,6 +4,7 @@ A camrot rotation with the ``expand`` canvas changes the image size per sample, 
 either padding (``mode="pad"``: to the batch maximum, bottom/right, K unchanged, ``valid_mask``
 False in the padding) or resizing (``mode="resize"``: to a fixed ``size``, K updated with
 :meth:`camrot.Camera.resized`, images bilinear, depth / masks nearest with their values kept).
+Camera-model samples (``camera_model``) collate the same way, their model padded or resized with K.
 
 Seeding: the policy draws from a stream derived from (policy seed, torch worker seed), so with a
 fixed ``torch.manual_seed`` every DataLoader worker gets a different stream and a rerun gets the
@@ -19,6 +20,7 @@ import numpy as np
 import torch
 
 from .geometry.camera import Camera, resize_pixels
+from .geometry.models import CameraModel
 from .policy import RandomCameraRotation
 
 #: Dense per-pixel keys and how they are resized ("linear" or "nearest").
@@ -86,7 +88,10 @@ def collate(batch: Sequence[dict], mode: CollateMode = "pad", size: tuple[int, i
     """Collate camrot sample dicts of varying canvas sizes.
 
     Args:
-        batch: sample dicts with ``image`` (H, W[, C]) and ``K`` (3, 3), optional dense keys of
+        batch: sample dicts with ``image`` (H, W[, C]) and ``K`` (3, 3) or ``camera_model`` (a
+            :class:`~camrot.geometry.models.CameraModel`, e.g. from :class:`camrot.RandomModelRotation`;
+            padding keeps the model on the larger canvas, resizing scales its affine part as ``K``:
+            pixels are ``K m(ray)`` for every model), optional dense keys of
             :data:`DENSE_KEYS`, ``keypoints`` (N, 2+), ``cuboids`` (with ``box2d``) and anything else.
         mode: ``"pad"`` (to the batch's max W and H) or ``"resize"`` (to ``size`` = (W, H)).
         pad_value: fill of padded image pixels (depth and masks pad with 0 / False).
@@ -94,14 +99,17 @@ def collate(batch: Sequence[dict], mode: CollateMode = "pad", size: tuple[int, i
     Returns:
         dict: dense keys stacked as tensors, ``K`` (B, 3, 3) float64, ``valid_mask`` (B, H, W) bool
         (True where a pixel carries source content), ``image_size`` (B, 2) the per-sample (W, H)
-        before collation; ``keypoints`` / ``cuboids`` / others as per-sample lists (with their 2D
-        parts rescaled in resize mode).
+        before collation; ``keypoints`` / ``cuboids`` / ``camera_model`` / others as per-sample lists
+        (with their 2D parts rescaled in resize mode). ``K`` of a camera-model sample without one is
+        its model's affine part.
     """
     if not batch:
         raise ValueError("empty batch")
     for s in batch:
-        if "image" not in s or "K" not in s:
-            raise ValueError(f"every sample needs 'image' and 'K' (got {sorted(s)})")
+        if "image" not in s or ("K" not in s and "camera_model" not in s):
+            raise ValueError(f"every sample needs 'image' and 'K' or 'camera_model' (got {sorted(s)})")
+        if "camera_model" in s and not isinstance(s["camera_model"], CameraModel):
+            raise TypeError(f"camera_model must be a camrot CameraModel, got {type(s['camera_model']).__name__}")
     sizes = [(int(s["image"].shape[1]), int(s["image"].shape[0])) for s in batch]
     if mode == "pad":
         target = (max(w for w, _ in sizes), max(h for _, h in sizes))
@@ -117,9 +125,14 @@ def collate(batch: Sequence[dict], mode: CollateMode = "pad", size: tuple[int, i
         r = dict(s)
         if "valid_mask" not in r:
             r["valid_mask"] = np.ones((h, w), bool)
-        cam = Camera(r["K"], w, h)
+        model: CameraModel | None = r.get("camera_model")
+        cam = Camera(r["K"] if model is None or "K" in r else model.K, w, h)
+        if model is not None and model.size != (w, h):
+            raise ValueError(f"a sample's camera_model is {model.width}x{model.height} but its image {w}x{h}")
         if mode == "resize":
             new = cam.resized(*target)
+            if model is not None:  # pixels = K m(ray) for every model: resizing changes the affine part only
+                r["camera_model"] = model.with_camera(Camera(model.K, w, h).resized(*target).K, *target)
             sx, sy = target[0] / w, target[1] / h
             for k, how in DENSE_KEYS.items():
                 if isinstance(r.get(k), np.ndarray):
@@ -138,6 +151,8 @@ def collate(batch: Sequence[dict], mode: CollateMode = "pad", size: tuple[int, i
                     fill = pad_value if k == "image" else 0
                     r[k] = _pad(r[k], target, fill)
             r["K"] = cam.K.copy()
+            if model is not None:  # bottom / right padding: the same model on the larger canvas
+                r["camera_model"] = model.with_camera(model.K, *target)
         rows.append(r)
 
     out: dict[str, Any] = {}

@@ -6,7 +6,8 @@ through the numpy/torch shim :mod:`camrot._xp`); this package only batches it an
 Sizes are (width, height), as in the core.
 
 Modules: :mod:`.transform` (:class:`BatchedCameraTransform`, one method per target),
-:mod:`.factories` (:func:`rotation`, :func:`identity`), :mod:`.sampling` (:class:`GridSampler`:
+:mod:`.factories` (:func:`rotation`, :func:`identity`; one factory for pinholes and camera models),
+:mod:`.remap` (:class:`BatchedModelTransform`: camera-model ray maps), :mod:`.sampling` (:class:`GridSampler`:
 images, masks and valued maps at a precomputed grid), :mod:`.policy` (the random nn.Module).
 Dict in, dict out is the core's one targets table: :data:`TARGETS` and :func:`apply_to_batch` are
 :data:`camrot.targets.TARGETS` and :func:`camrot.targets.apply`.
@@ -26,10 +27,12 @@ except ImportError as e:  # pragma: no cover - exercised only without torch
 from ..targets import TARGETS
 from ..targets import apply as apply_to_batch
 from ._workspace import release_workspace
-from .factories import identity, rotation
+from .factories import identity, model_rotation, rotation
 from .policy import RandomCameraRotation
 from .sampling import GridSampler, homography_grid, pixel_grid
+from .remap import BatchedModelTransform
 from .transform import BatchedCameraTransform
 
-__all__ = ["BatchedCameraTransform", "GridSampler", "RandomCameraRotation", "TARGETS", "apply_to_batch",
-           "homography_grid", "identity", "pixel_grid", "release_workspace", "rotation"]
+__all__ = ["BatchedCameraTransform", "BatchedModelTransform", "GridSampler", "RandomCameraRotation", "TARGETS",
+           "apply_to_batch", "homography_grid", "identity", "model_rotation", "pixel_grid", "release_workspace",
+           "rotation"]

@@ -5,7 +5,7 @@ runs on numpy views of them (LAPACK per 3x3 is slow in torch), elsewhere in torc
 """
 from __future__ import annotations
 
-from typing import Any, Literal, Sequence
+from typing import Any, Literal, Sequence, overload
 
 import numpy as np
 import torch
@@ -13,6 +13,7 @@ import torch
 from .._xp import like
 from ..geometry import canvas as _canvas
 from ..geometry.camera import Camera, check_intrinsics
+from ..geometry.models import CameraModel, as_model
 from ..geometry.checks import flag, real_array, real_number
 from ..geometry.canvas import (
     DEFAULT_MAX_CANVAS,
@@ -22,6 +23,7 @@ from ..geometry.canvas import (
 )
 from ..geometry.mirrors import mirror_matrix, mirrored_intrinsics
 from ..geometry.rotations import camera_rotation, orthonormality_error
+from .remap import BatchedModelTransform
 from .transform import BatchedCameraTransform, geometry_dtype, on_host, size_wh
 
 Canvas = Literal["same", "expand"] | tuple[int, int]
@@ -96,14 +98,137 @@ def expand_size(K: Any, A: Any, src_size: tuple[int, int], max_canvas: float = D
     return max(s[0] for s in sizes), max(s[1] for s in sizes)
 
 
-def rotation(K: torch.Tensor, image_size: Sequence[int], yaw: Any = 0.0, pitch: Any = 0.0, roll: Any = 0.0,
+def _models_of(cameras: Any) -> list[CameraModel] | None:
+    """The camera models of ``cameras`` (one CameraModel / Camera, or a sequence of them), or None
+    if it is not one (a K tensor)."""
+    one = (CameraModel, Camera)
+    if isinstance(cameras, one):
+        return [as_model(cameras)]
+    if isinstance(cameras, (list, tuple)) and cameras and all(isinstance(c, one) for c in cameras):
+        return [as_model(c) for c in cameras]
+    return None
+
+
+def mirrored_model(model: CameraModel) -> CameraModel:
+    """``model.mirrored('horizontal')`` (coefficients and K mirrored), without re-running its constructor's image
+    check on the canvas: an expand canvas may reach past a fisheye's fold, as :meth:`CameraModel.with_camera` allows."""
+    K0 = np.array(model.K, np.float64)
+    K0[:2, 2] = 0.0  # a 1x1 image at the principal point: the coefficients' mirror, with no image to check
+    m = model.with_camera(K0, 1, 1).mirrored("horizontal")
+    return m.with_camera(mirrored_intrinsics(model.K, model.width, model.height, "horizontal"), *model.size)
+
+
+def _batch_of(*xs: Any) -> int:
+    """The batch size of per-sample arguments given for one camera: the longest (B,) among them (1 if all scalars)."""
+    return max([1] + [int(x.numel()) if isinstance(x, torch.Tensor) else int(np.size(x)) for x in xs])
+
+
+def _floats(name: str, x: Any, B: int) -> list[float]:
+    """``x`` (a scalar or (B,) of angles / bools) as B Python numbers, on the host."""
+    a = np.asarray(x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else x)
+    a = np.broadcast_to(a, (B,)) if a.ndim == 0 else a
+    if a.shape != (B,):
+        raise ValueError(f"{name} must be a scalar or have shape ({B},), got {a.shape}")
+    return a.tolist()
+
+
+def model_rotation(cameras: Any, yaw: Any = 0.0, pitch: Any = 0.0, roll: Any = 0.0, mirror: Any = False,
+                   canvas: Canvas = "same", R: Any = None, degrees: bool = True,
+                   max_canvas: float = DEFAULT_MAX_CANVAS, on_overflow: Overflow = "error", output_size: Any = None,
+                   output: Any = None, focal: float | None = None, device: Any = "cpu",
+                   maps: str = "core") -> BatchedModelTransform:
+    """Batched rotations (+ mirrors) of cameras of any model: :class:`~camrot.torch.remap.BatchedModelTransform`.
+
+    ``cameras``: B :class:`~camrot.geometry.models.CameraModel` (or pinhole ``Camera``) of one source
+    size, or one model for the whole batch. The canvas rules are :func:`rotation`'s, per sample those
+    of the core's :func:`camrot.model_transform.model_rotation` (``output``, ``focal`` too): ``'same'``
+    (the output model as it is), ``(W', H')`` or ``'expand'`` (the smallest common canvas holding
+    every sample's core expand canvas), each such canvas with its principal point at the centre;
+    then ``output_size`` (fit) and the mirror (the destination model's
+    :meth:`~camrot.geometry.models.CameraModel.mirrored`). Sample b is the core transform
+    ``transforms[b]``; the maps are sampled with grid_sample (``maps``: see BatchedModelTransform).
+    """
+    from .. import model_transform as mt
+    from ..model_transform import ModelTransform
+    # the core's model rotation, past the deprecation shim of its old public name where there is one
+    core_rotation = getattr(mt, "_model_rotation", None) or mt.model_rotation
+
+    models = _models_of(cameras)
+    if models is None:
+        raise TypeError(f"cameras must be camera models (CameraModel or Camera) or a sequence of them, "
+                        f"got {type(cameras).__name__}")
+    degrees = flag("degrees", degrees)
+    Rs: list[Any] = [None] * len(models)
+    if R is not None:
+        Rn = np.asarray(R.detach().cpu().numpy() if isinstance(R, torch.Tensor) else R, np.float64)
+        Rn = np.broadcast_to(Rn, (len(models), 3, 3)) if Rn.shape == (3, 3) else Rn
+        if Rn.shape != (len(models), 3, 3):
+            raise ValueError(f"R must be a (3, 3) or ({len(models)}, 3, 3) rotation, got {Rn.shape}")
+        Rs = list(Rn)
+    else:
+        for n, v in (("yaw", yaw), ("pitch", pitch), ("roll", roll)):
+            _check_real(n, v)
+    _check_mirror(mirror)
+    B = len(models) if len(models) > 1 else _batch_of(yaw, pitch, roll, mirror)
+    models = models * B if len(models) == 1 else models
+    Rs = Rs * B if len(Rs) == 1 else Rs
+    angles = [_floats(n, v, B) for n, v in (("yaw", yaw), ("pitch", pitch), ("roll", roll))]
+    if not degrees:
+        angles = [[float(np.degrees(a)) for a in col] for col in angles]
+    mirrors = [bool(m) for m in _floats("mirror", mirror, B)]
+    if len(Rs) != B:
+        raise ValueError(f"R must hold {len(models)} rotations, got {len(Rs)}")
+    if isinstance(canvas, str) and canvas not in ("same", "expand"):
+        raise ValueError(f"canvas must be 'same', 'expand' or a (width, height) size, got {canvas!r}")
+    common = None if isinstance(canvas, str) else size_wh("canvas", canvas)
+    kind: Literal["same", "expand"] = "expand" if canvas == "expand" else "same"  # (W', H'): re-centred below
+    Ts = [core_rotation(m, angles[0][b], angles[1][b], angles[2][b], canvas=kind, output=output, focal=focal,
+                        max_canvas=max_canvas, on_overflow=on_overflow, R=Rs[b]) for b, m in enumerate(models)]
+    if canvas == "expand":
+        common = (max(T.dst_size[0] for T in Ts), max(T.dst_size[1] for T in Ts))
+    if common is not None:  # every destination re-centred on the common canvas (the pinhole rule)
+        Ts = [ModelTransform(T.R, T.src, T.dst.with_camera(centred_intrinsics(T.dst.K, *common), *common))
+              for T in Ts]
+    size = _canvas.check_output_bound(Ts[0].src.size, output_size, max_canvas)
+    if size is not None:
+        Ts = [T if T.dst_size == size else
+              ModelTransform(T.R, T.src, T.dst.with_camera(fit_intrinsics(T.dst.K, T.dst_size, size), *size))
+              for T in Ts]
+    M = mirror_matrix("horizontal")
+    Ts = [ModelTransform(M @ T.R, T.src, mirrored_model(T.dst)) if mb else T for T, mb in zip(Ts, mirrors)]
+    return BatchedModelTransform(Ts, device=device, maps=maps)
+
+
+@overload
+def rotation(K: torch.Tensor, image_size: Sequence[int] | None = ..., yaw: Any = ..., pitch: Any = ...,
+             roll: Any = ..., mirror: Any = ..., canvas: Canvas = ..., R: torch.Tensor | None = ...,
+             degrees: bool = ..., max_canvas: float = ..., on_overflow: Overflow = ..., validate: bool = ...,
+             sampling: str | None = ..., output_size: Any = ...) -> BatchedCameraTransform: ...
+
+
+@overload
+def rotation(K: CameraModel | Camera | Sequence[CameraModel | Camera], image_size: Sequence[int] | None = ...,
+             yaw: Any = ..., pitch: Any = ..., roll: Any = ..., mirror: Any = ..., canvas: Canvas = ...,
+             R: torch.Tensor | None = ..., degrees: bool = ..., max_canvas: float = ..., on_overflow: Overflow = ...,
+             validate: bool = ..., sampling: str | None = ...,
+             output_size: Any = ...) -> BatchedCameraTransform | BatchedModelTransform: ...
+
+
+def rotation(K: Any, image_size: Sequence[int] | None = None, yaw: Any = 0.0, pitch: Any = 0.0, roll: Any = 0.0,
              mirror: Any = False, canvas: Canvas = "same", R: torch.Tensor | None = None, degrees: bool = True,
              max_canvas: float = DEFAULT_MAX_CANVAS, on_overflow: Overflow = "error",
-             validate: bool = True, sampling: str | None = None, output_size: Any = None) -> BatchedCameraTransform:
+             validate: bool = True, sampling: str | None = None, output_size: Any = None,
+             ) -> BatchedCameraTransform | BatchedModelTransform:
     """Batched camera rotations (conventions.md: camera motion signs), each optionally followed by a horizontal mirror.
 
+    One factory for every camera: pinhole intrinsics ``K`` give a :class:`BatchedCameraTransform`
+    (the homography grid path); camera models give a
+    :class:`~camrot.torch.remap.BatchedModelTransform` (per-pixel ray maps), as :func:`model_rotation`
+    (models that are all undistorted pinholes take the homography path, through their ``K``).
+
     Args:
-        K: (B, 3, 3) source intrinsics; their dtype (float32 or float64) is the geometry dtype.
+        K: (B, 3, 3) source intrinsics; their dtype (float32 or float64) is the geometry dtype. Or
+            camera models (:func:`model_rotation`; ``image_size`` then defaults to theirs).
         image_size: (W, H) of the source images, as the core's sizes.
         yaw, pitch, roll: (B,) tensors or scalars, camera motion in degrees (radians if not
             ``degrees``): +yaw turns right, +pitch tilts up, +roll rolls clockwise. Ignored if ``R``
@@ -122,6 +247,21 @@ def rotation(K: torch.Tensor, image_size: Sequence[int], yaw: Any = 0.0, pitch: 
             (uniform scale, centred padding, folded into every K'; the core's
             :func:`camrot.geometry.canvas.fit_camera`), in the same single warp; a mirror follows the fit.
     """
+    models = _models_of(K)
+    if models is not None:
+        size = models[0].size
+        if image_size is not None and size_wh("image_size", image_size) != size:
+            raise ValueError(f"image_size {tuple(image_size)} is not the camera models' size {size}")
+        if not all(m.is_pinhole for m in models) or len({m.size for m in models}) != 1:
+            if sampling not in (None, "auto", "grid_sample"):
+                raise ValueError(f"camera models are sampled with grid_sample; sampling={sampling!r} is for pinholes")
+            return model_rotation(models, yaw, pitch, roll, mirror, canvas, R, degrees, max_canvas, on_overflow,
+                                  output_size)
+        K, image_size = torch.from_numpy(np.stack([m.K for m in models])), size  # pinholes: the homography path
+        if K.shape[0] == 1:
+            K = K.expand(_batch_of(yaw, pitch, roll, mirror), 3, 3)
+    if image_size is None:
+        raise TypeError("image_size is required with a K tensor")
     if not isinstance(K, torch.Tensor) or K.ndim != 3 or K.shape[1:] != (3, 3):
         raise ValueError(f"K must be a (B, 3, 3) tensor, got "
                          f"{tuple(K.shape) if isinstance(K, torch.Tensor) else type(K).__name__}")

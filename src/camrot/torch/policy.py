@@ -7,15 +7,18 @@ import numpy as np
 import torch
 from torch import nn
 
+from ..geometry.camera import Camera
 from ..geometry.canvas import DEFAULT_MAX_CANVAS, Overflow
 from ..geometry.checks import real_number
 from ..geometry.mirrors import FREE_AXIS
+from ..geometry.models import CameraModel, Pinhole
 from ..geometry.sampling import check_interpolation
 from ..policy import AngleRange
 from ..policy import RandomCameraRotation as _CorePolicy
 from ..targets import apply
 from .factories import Canvas, rotation
 from .sampling import check_sampler
+from .remap import BatchedModelTransform
 from .transform import BatchedCameraTransform, Interpolation, size_wh
 
 
@@ -75,7 +78,7 @@ class RandomCameraRotation(nn.Module):
         self.interpolation, self.fill = check_interpolation(interpolation), real_number("fill", fill, finite=False)
         self.sampling = check_sampler(sampling)
         self._generators: dict[torch.device, torch.Generator] = {}
-        self.last_transform: BatchedCameraTransform | None = None
+        self.last_transform: BatchedCameraTransform | BatchedModelTransform | None = None
 
     def _generator(self, device: torch.device) -> torch.Generator | None:
         if self.seed is None:
@@ -121,27 +124,80 @@ class RandomCameraRotation(nn.Module):
         dt = K.dtype if K.dtype in (torch.float32, torch.float64) else torch.float32
         return self.build(K, image_size, self.sample_params(K.shape[0], K.device, dt, generator))
 
-    def forward(self, batch: dict, generator: torch.Generator | None = None) -> tuple[dict, BatchedCameraTransform]:
+    def build_models(self, models: Any, params: dict[str, torch.Tensor],
+                     device: Any = "cpu") -> BatchedCameraTransform | BatchedModelTransform:
+        """:meth:`build` for camera models (B :class:`~camrot.geometry.models.CameraModel`, or one for all):
+        :func:`camrot.torch.rotation` of them with this module's options (pinholes take the homography path)."""
+        canvas = self.canvas
+        if canvas == "expand" and not bool(params["fired"].any()):
+            canvas = "same"
+        if isinstance(models, (list, tuple)) and all(isinstance(m, CameraModel) and m.is_pinhole for m in models) \
+                and len({m.size for m in models}) == 1:
+            K = torch.from_numpy(np.stack([m.K for m in models])).to(device)
+            return self.build(K, models[0].size, params)
+        T = rotation(models, None, params["yaw"], params["pitch"], params["roll"], mirror=params["mirrored"],
+                     canvas=canvas, max_canvas=self.max_canvas, on_overflow=self.on_overflow,
+                     output_size=self.output_size)
+        if isinstance(T, BatchedModelTransform) and T.device != torch.device(device):
+            T = BatchedModelTransform(T.transforms, device=device)
+        return T
+
+    def forward(self, batch: dict, generator: torch.Generator | None = None,
+                ) -> tuple[dict, BatchedCameraTransform | BatchedModelTransform]:
+        """Rotate a batch: ``image`` (B, C, H, W) and the cameras, as ``K`` (B, 3, 3) or as ``camera_model``
+        (a list of B camera models, or one; then ``K`` is optional and the output's ``camera_model``
+        lists the destination models)."""
         if not isinstance(batch, dict):
             raise TypeError(f"batch must be a dict, got {type(batch).__name__}")
-        for k in ("image", "K"):
+        models = batch.get("camera_model")
+        for k in ("image",) if models is not None else ("image", "K"):
             if k not in batch:
                 raise ValueError(f"batch needs key {k!r} (has {sorted(batch)})")
-        img, K = batch["image"], batch["K"]
+        img = batch["image"]
         if not isinstance(img, torch.Tensor) or img.ndim != 4:
             raise TypeError("batch['image'] must be a (B, C, H, W) tensor")
+        if models is not None:
+            return self._forward_models(batch, models, generator)
+        K = batch["K"]
         T = self.sample_transform(K.to(img.device), (img.shape[-1], img.shape[-2]), generator)
         self.last_transform = T
         with T.reusing_buffers():  # big CPU buffers reused across calls, never handed out
             return self.apply(T, batch), T
 
+    def _forward_models(self, batch: dict, models: Any, generator: torch.Generator | None,
+                        ) -> tuple[dict, BatchedCameraTransform | BatchedModelTransform]:
+        img = batch["image"]
+        ms = [models] if isinstance(models, CameraModel) else list(models)
+        if not ms or not all(isinstance(m, CameraModel) for m in ms) or len(ms) not in (1, img.shape[0]):
+            raise TypeError(f"batch['camera_model'] must be one camrot CameraModel or a list of {img.shape[0]}")
+        ms = ms * img.shape[0] if len(ms) == 1 else ms
+        if any(m.size != (img.shape[-1], img.shape[-2]) for m in ms):
+            raise ValueError(f"batch['image'] of shape {tuple(img.shape)} does not match the camera models' "
+                             f"sizes {sorted({m.size for m in ms})}")
+        K = batch.get("K")  # draws in K's dtype, as sample_transform; else in the models' float64
+        dt = K.dtype if isinstance(K, torch.Tensor) and K.dtype in (torch.float32, torch.float64) else torch.float64
+        T = self.build_models(ms, self.sample_params(len(ms), img.device, dt, generator), img.device)
+        self.last_transform = T
+        rest = {k: v for k, v in batch.items() if k != "camera_model"}
+        if isinstance(T, BatchedCameraTransform):
+            with T.reusing_buffers():
+                out = self.apply(T, rest)
+            W, H = T.dst_size
+            out["camera_model"] = [Pinhole.from_camera(Camera(T.K_dst[b].detach().double().cpu().numpy(), W, H))
+                                   for b in range(len(T))]
+        else:
+            out = self.apply(T, rest)
+            out["camera_model"] = [t.dst for t in T.transforms]
+        return out, T
+
     # nn.Module.apply(fn) is shadowed on purpose: the public name of the core policies and of kornia modules
-    def apply(self, T: BatchedCameraTransform, batch: dict) -> dict:  # type: ignore[override]
+    def apply(self, T: BatchedCameraTransform | BatchedModelTransform,  # type: ignore[override]
+              batch: dict) -> dict:
         """Apply a given batched transform to a batch dict with this module's options."""
         return apply(T, batch, interpolation=self.interpolation, fill=self.fill,
                      free_axis=self.free_axis, chirality=self.chirality)
 
-    def inverse(self, batch: dict, transform: BatchedCameraTransform | None = None) -> dict:
+    def inverse(self, batch: dict, transform: BatchedCameraTransform | BatchedModelTransform | None = None) -> dict:
         """Map predictions made in the augmented cameras back to the original cameras.
 
         ``batch`` holds any keys of :data:`camrot.torch.TARGETS` (dense maps on the augmented

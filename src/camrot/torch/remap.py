@@ -20,6 +20,8 @@ from collections import OrderedDict
 from ..geometry import models as gm
 from ..geometry.dense import update_depth, update_disparity
 from ..model_transform import ModelTransform, _grid_rays
+from ..backends.remap import _OUTSIDE
+from ..geometry.checks import flag
 from .sampling import GridSampler, dense_input, pixel_grid
 from .transform import BatchedCameraTransform, resample_range_bchw
 
@@ -69,8 +71,23 @@ def _w_of(m: Any) -> np.ndarray:
     return np.asarray(m.w)
 
 
+def _pad_map(uv: torch.Tensor, ok: torch.Tensor, w: torch.Tensor, size: tuple[int, int],
+             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """One sample's map (uv (H', W', 2), valid (H', W'), w (H', W')) padded bottom / right to ``size`` = (W, H):
+    the padding samples nothing (uv outside the source, as the core's invalid pixels; valid False; w NaN)."""
+    W, H = size
+    h, wd = ok.shape
+    if (wd, h) == (W, H):
+        return uv, ok, w
+    uv_p = uv.new_full((H, W, 2), _OUTSIDE)
+    ok_p = ok.new_zeros((H, W))
+    w_p = w.new_full((H, W), float("nan"))
+    uv_p[:h, :wd], ok_p[:h, :wd], w_p[:h, :wd] = uv, ok, w
+    return uv_p, ok_p, w_p
+
+
 class BatchedModelTransform:
-    """A batch of :class:`~camrot.model_transform.ModelTransform` that share source and destination sizes.
+    """A batch of :class:`~camrot.model_transform.ModelTransform` that share the source size.
 
     Args:
         transforms: one ModelTransform per sample (or one, used for a batch of one).
@@ -78,6 +95,11 @@ class BatchedModelTransform:
         maps: ``"core"`` (default: the core's cached numpy maps, moved to the device) or ``"device"``
             (each map built on the device, :func:`device_map`; sources outside :data:`DEVICE_MODELS`
             fall back to the core's map).
+        pad: destinations of different sizes (e.g. each sample's ``expand`` canvas) are padded
+            bottom / right to the batch's largest width and height, as :func:`camrot.torch_data.collate`
+            pads: every destination keeps its own model (K unchanged), the padding is ``fill`` and
+            False in :meth:`valid_mask`, and sample b's top-left ``image_size[b]`` crop is its core
+            transform's output. Without ``pad`` the destination sizes must be equal.
     Methods mirror the core's: ``warp_image``, ``warp_mask``, ``warp_segmentation``, ``warp_depth``,
     ``warp_disparity``, ``warp_range``, ``valid_mask`` on (B, C, H, W) or (B, H, W) maps; the exact
     3D targets (``apply_points``, ``apply_cuboids``, ``apply_corners``, ``apply_extrinsics``,
@@ -87,34 +109,42 @@ class BatchedModelTransform:
     """
 
     def __init__(self, transforms: ModelTransform | Sequence[ModelTransform], device: Any = "cpu",
-                 maps: str = "core") -> None:
+                 maps: str = "core", pad: bool = False) -> None:
         Ts = [transforms] if isinstance(transforms, ModelTransform) else list(transforms)
         if not Ts or not all(isinstance(T, ModelTransform) for T in Ts):
             raise TypeError("transforms must be a non-empty sequence of camrot ModelTransform")
+        pad = flag("pad", pad)
         sizes = {(T.src.size, T.dst_size) for T in Ts}
-        if len(sizes) != 1:
-            raise ValueError(f"every transform of a batch needs the same source and destination sizes, got {sorted(sizes)}")
+        if len({T.src.size for T in Ts}) != 1 or (len(sizes) != 1 and not pad):
+            raise ValueError("every transform of a batch needs the same source and destination sizes "
+                             f"(pad=True pads different destinations), got {sorted(sizes)}")
         self.transforms = Ts
         self.device = torch.device(device)
-        self.src_size, self.dst_size = Ts[0].src.size, Ts[0].dst_size
+        self.src_size = Ts[0].src.size
+        self.dst_size = (max(T.dst_size[0] for T in Ts), max(T.dst_size[1] for T in Ts))
+        #: (B, 2) int64 each sample's own destination (W, H) (the padded batch's valid crop)
+        self.image_size = torch.tensor([T.dst_size for T in Ts], dtype=torch.int64)
         if maps not in ("core", "device"):
             raise ValueError(f"maps must be 'core' or 'device', got {maps!r}")
+        self._maps = maps
         if maps == "device":
             def one(T: ModelTransform) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
                 if isinstance(T.src, DEVICE_MODELS):
                     return device_map(T, self.device)
                 m = T.map  # the core's map for the other models
                 return (torch.from_numpy(np.stack([m.map_x, m.map_y], -1)).to(self.device),
-                        torch.from_numpy(np.asarray(m.valid)).to(self.device), torch.from_numpy(_w_of(m)).to(self.device))
-            built = [one(T) for T in Ts]
-            uv = torch.stack([b[0] for b in built])
-            ok = torch.stack([b[1] for b in built])
-            w = torch.stack([b[2] for b in built])[:, None]
+                        torch.from_numpy(np.array(m.valid)).to(self.device),
+                        torch.from_numpy(np.array(_w_of(m))).to(self.device))
+            built = [_pad_map(*one(T), self.dst_size) for T in Ts]
         else:
-            ms = [T.map for T in Ts]
-            uv = torch.from_numpy(np.stack([np.stack([m.map_x, m.map_y], -1) for m in ms])).to(self.device)
-            ok = torch.from_numpy(np.stack([m.valid for m in ms])).to(self.device)
-            w = torch.from_numpy(np.stack([_w_of(m) for m in ms])).to(self.device)[:, None]
+            def core(T: ModelTransform) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                m = T.map
+                return (torch.from_numpy(np.stack([m.map_x, m.map_y], -1)), torch.from_numpy(np.array(m.valid)),
+                        torch.from_numpy(np.array(_w_of(m))))  # copies: the core's cached maps are read-only
+            built = [_pad_map(*core(T), self.dst_size) for T in Ts]
+        uv = torch.stack([b[0] for b in built]).to(self.device)
+        ok = torch.stack([b[1] for b in built]).to(self.device)
+        w = torch.stack([b[2] for b in built]).to(self.device)[:, None]
         self._sampler = GridSampler(pixel_grid(uv, self.src_size, ok), self.src_size, valid=ok)
         self._uv = uv  # (B, H', W', 2) float32 source pixels (the range rule interpolates at them)
         stack = lambda xs: torch.from_numpy(np.stack(xs)).to(self.device)  # noqa: E731
@@ -125,6 +155,17 @@ class BatchedModelTransform:
 
     def __len__(self) -> int:
         return len(self.transforms)
+
+    def __getitem__(self, b: int) -> ModelTransform:
+        """Sample ``b``'s core :class:`~camrot.model_transform.ModelTransform` (numpy, float64)."""
+        return self.transforms[b]
+
+    def inverse(self) -> "BatchedModelTransform":
+        """The transforms back from the destinations to the sources (each sample's core inverse)."""
+        if len({T.dst_size for T in self.transforms}) != 1:
+            raise ValueError("the inverse of a padded batch needs one destination size; crop each sample "
+                             "to image_size[b] and invert its core transform (transforms[b].inverse())")
+        return BatchedModelTransform([T.inverse() for T in self.transforms], self.device, self._maps)
 
     @property
     def grid(self) -> torch.Tensor:
