@@ -19,14 +19,15 @@ Algorithm (per pair A, B), see docs/metrics.md:
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from ..geometry.checks import flag, real_array
 from ..geometry.mirrors import CORNER_SIGNS
 
-__all__ = ["iou3d", "intersection_volume", "box_volume", "fit_boxes", "iou3d_bruteforce"]
+__all__ = ["iou3d", "intersection_volume", "box_volume", "fit_boxes", "iou3d_bruteforce", "Fitted", "fitted",
+           "pair_intersections", "iou_from_volumes"]
 
 #: Tolerance on the parallelepiped fit of the 8 corners: residual / largest edge (or 16 ulps of the
 #: input dtype at its largest coordinate, whichever is larger, for float32 input far from the origin).
@@ -253,9 +254,8 @@ def _pair_volumes(ca: np.ndarray, EA: np.ndarray, cb: np.ndarray, EB: np.ndarray
     sep = (np.abs(cbu) >= 0.5 + hb).any(axis=1)          # A's face normals
     nB = np.stack([np.cross(EBu[:, :, (j + 1) % 3], EBu[:, :, (j + 2) % 3]) for j in range(3)], axis=1)
     eyeA = np.eye(3)
-    axes = [nB]
-    axes.append(np.cross(eyeA[None, :, None, :], np.swapaxes(EBu, 1, 2)[:, None, :, :]).reshape(P, 9, 3))
-    axes = np.concatenate(axes, axis=1)                  # (P, 12, 3)
+    cross_axes = np.cross(eyeA[None, :, None, :], np.swapaxes(EBu, 1, 2)[:, None, :, :]).reshape(P, 9, 3)
+    axes = np.concatenate([nB, cross_axes], axis=1)      # (P, 12, 3)
     ra = 0.5 * np.abs(axes).sum(axis=2)                  # unit cube projection radius
     rb = 0.5 * np.abs(axes @ EBu).sum(axis=2)
     dist = np.abs(np.einsum("pkc,pc->pk", axes, cbu))
@@ -272,6 +272,10 @@ def _pair_volumes(ca: np.ndarray, EA: np.ndarray, cb: np.ndarray, EB: np.ndarray
     res[b_in_a] = volB[b_in_a]
     res[a_in_b & ~b_in_a] = 1.0
     todo = np.flatnonzero(~sep & ~b_in_a & ~a_in_b)
+    # order the pairs by the set of cube planes that they cross, so that a chunk mostly shares it and
+    # the clipper skips the planes that none of its pairs cross (the same test as in _clip_volume)
+    crosses = np.stack([cbu[todo, i] * sg + hb[todo, i] > 0.5 + _TOL for i, sg in _PLANES], axis=1)
+    todo = todo[np.argsort(crosses @ (1 << np.arange(6)), kind="stable")]
     for s in range(0, len(todo), chunk):
         ii = todo[s:s + chunk]
         res[ii], ok = _clip_volume(cbu[ii], EBu[ii])
@@ -287,41 +291,68 @@ def _pair_volumes(ca: np.ndarray, EA: np.ndarray, cb: np.ndarray, EB: np.ndarray
     return np.minimum(res, np.minimum(volB, 1.0))
 
 
+class Fitted(NamedTuple):
+    """Boxes fitted once (see :func:`fitted`): centre (N, 3), edges E (N, 3, 3), volume (N,) and
+    circumradius (N,)."""
+    center: np.ndarray
+    E: np.ndarray
+    volume: np.ndarray
+    radius: np.ndarray
+
+
+def fitted(corners: Any, name: str = "corners") -> Fitted:
+    """Fit (N, 8, 3) corners once (:func:`fit_boxes`, same checks and errors) for
+    :func:`pair_intersections`, with each box's volume and circumradius."""
+    c, E = fit_boxes(corners, name)
+    if len(E) == 0:
+        return Fitted(c, E, np.zeros(0), np.zeros(0))
+    return Fitted(c, E, np.abs(np.linalg.det(E)), 0.5 * np.linalg.norm(_corner_offsets(E), axis=2).max(axis=1))
+
+
+def pair_intersections(a: Fitted, b: Fitted, ia: np.ndarray, ib: np.ndarray) -> np.ndarray:
+    """Exact intersection volumes (P,) of the pairs (a[ia[p]], b[ib[p]]) of fitted boxes.
+
+    Pairs whose bounding spheres are apart are 0 without further work; the others go through the
+    separating-axis test, the containment tests and the clipper (:func:`_pair_volumes`).
+    """
+    ia, ib = np.asarray(ia, dtype=np.intp), np.asarray(ib, dtype=np.intp)
+    d2 = ((a.center[ia] - b.center[ib]) ** 2).sum(-1)
+    ci = np.flatnonzero(d2 < (a.radius[ia] + b.radius[ib]) ** 2)  # bounding spheres overlap
+    inter = np.zeros(len(ia))
+    if len(ci):
+        ja, jb = ia[ci], ib[ci]
+        inter[ci] = _pair_volumes(a.center[ja], a.E[ja], b.center[jb], b.E[jb]) * a.volume[ja]
+    return inter
+
+
+def iou_from_volumes(inter: np.ndarray, va: np.ndarray, vb: np.ndarray) -> np.ndarray:
+    """IoU = inter / (va + vb - inter), 0 where the union is 0, clipped to [0, 1]."""
+    union = va + vb - inter
+    with np.errstate(divide="ignore", invalid="ignore"):
+        iou = np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
+    return np.clip(iou, 0.0, 1.0)
+
+
 def _pairwise(corners_a: Any, corners_b: Any, aligned: bool, block: int = 1 << 20
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(intersection, vol_a, vol_b), each (N, M) (or (N,) if aligned); ``block`` bounds the pairs
     handled at once so that memory stays bounded for large N x M."""
     aligned = flag("aligned", aligned)
-    ca, EA = fit_boxes(corners_a, "corners_a")
-    cb, EB = fit_boxes(corners_b, "corners_b")
-    if aligned and len(ca) != len(cb):
-        raise ValueError(f"aligned=True needs as many boxes in a and b, got {len(ca)} and {len(cb)}")
+    a = fitted(corners_a, "corners_a")
+    b = fitted(corners_b, "corners_b")
+    if aligned and len(a.center) != len(b.center):
+        raise ValueError(f"aligned=True needs as many boxes in a and b, got {len(a.center)} and {len(b.center)}")
     # common offset: work near the origin (float64)
-    if len(ca) + len(cb):
-        off = np.concatenate([ca, cb]).mean(axis=0)
-        ca, cb = ca - off, cb - off
-    va = np.abs(np.linalg.det(EA)) if len(EA) else np.zeros(0)
-    vb = np.abs(np.linalg.det(EB)) if len(EB) else np.zeros(0)
-
-    def radius(E: np.ndarray) -> np.ndarray:              # circumradius of a parallelepiped
-        if len(E) == 0:
-            return np.zeros(0)
-        return 0.5 * np.linalg.norm(_corner_offsets(E), axis=2).max(axis=1)
-    ra, rb = radius(EA), radius(EB)
-
-    def volumes(ia: np.ndarray, ib: np.ndarray) -> np.ndarray:
-        d2 = ((ca[ia] - cb[ib]) ** 2).sum(-1)
-        ci = np.flatnonzero(d2 < (ra[ia] + rb[ib]) ** 2)  # bounding spheres overlap
-        inter = np.zeros(len(ia))
-        inter[ci] = _pair_volumes(ca[ia[ci]], EA[ia[ci]], cb[ib[ci]], EB[ib[ci]]) * va[ia[ci]]
-        return inter
-
+    if len(a.center) + len(b.center):
+        off = np.concatenate([a.center, b.center]).mean(axis=0)
+        a, b = a._replace(center=a.center - off), b._replace(center=b.center - off)
+    va, vb = a.volume, b.volume
     if aligned:
-        idx = np.arange(len(ca))
-        inter = np.concatenate([volumes(idx[s:s + block], idx[s:s + block]) for s in range(0, len(ca), block)]
-                               ) if len(ca) else np.zeros(0)
+        idx = np.arange(len(va))
+        inter = np.concatenate([pair_intersections(a, b, idx[s:s + block], idx[s:s + block])
+                                for s in range(0, len(va), block)]) if len(va) else np.zeros(0)
         return inter, va, vb
-    N, M = len(ca), len(cb)
+    N, M = len(va), len(vb)
     inter = np.zeros((N, M))
     if N == 0 or M == 0:
         return inter, np.zeros((N, M)), np.zeros((N, M))
@@ -329,7 +360,7 @@ def _pairwise(corners_a: Any, corners_b: Any, aligned: bool, block: int = 1 << 2
     jb = np.arange(M)
     for s in range(0, N, rows):
         ia = np.repeat(np.arange(s, min(N, s + rows)), M)
-        inter[s:s + rows] = volumes(ia, np.tile(jb, len(ia) // M)).reshape(-1, M)
+        inter[s:s + rows] = pair_intersections(a, b, ia, np.tile(jb, len(ia) // M)).reshape(-1, M)
     return inter, np.broadcast_to(va[:, None], (N, M)), np.broadcast_to(vb[None, :], (N, M))
 
 
@@ -358,11 +389,7 @@ def iou3d(corners_a: Any, corners_b: Any, aligned: bool = False) -> np.ndarray:
         FloatingPointError: if clipping stays inconsistent even with a 1e-6 band (a safety net that
             no test configuration reaches; near-degenerate pairs are retried with wider bands first).
     """
-    inter, va, vb = _pairwise(corners_a, corners_b, aligned)
-    union = va + vb - inter
-    with np.errstate(divide="ignore", invalid="ignore"):
-        iou = np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
-    return np.clip(iou, 0.0, 1.0)
+    return iou_from_volumes(*_pairwise(corners_a, corners_b, aligned))
 
 
 # ----------------------------------------------------------------------------------------------

@@ -29,9 +29,8 @@ import numpy as np
 
 from ..geometry.checks import real_array, real_number, whole_number
 from ..geometry.cuboids import cuboid_corners, omni3d_extent, pose_from_corners
-from ..geometry.mirrors import CORNER_SIGNS
 from .ap import DEPTH_BINS, IOU_THRESHOLDS_3D, ImageEval, accumulate, average_precision
-from .iou3d import fit_boxes, iou3d
+from .iou3d import fitted, iou3d, iou_from_volumes, pair_intersections
 from .pose import OMNI3D, AxisConvention, pose_errors, summarize_pose_errors
 
 __all__ = ["evaluate_omni3d", "format_table", "load_json"]
@@ -56,7 +55,8 @@ def _first(entries: list[dict[str, Any]], keys: tuple[str, ...]) -> list[Any]:
     """Per entry, the value of the first of ``keys`` that it has (not None), else None."""
     out = [d.get(keys[0]) for d in entries]
     for k in keys[1:]:
-        out = [d.get(k) if v is None else v for v, d in zip(out, entries)]
+        if None in out:
+            out = [d.get(k) if v is None else v for v, d in zip(out, entries)]
     return out
 
 
@@ -64,16 +64,21 @@ def _label(d: dict[str, Any]) -> str:
     return f"entry {d.get('id', '?')} of image {d.get('image_id', '?')}"
 
 
+_SEQ = {list, tuple}
+
+
 def _stack(values: list[Any], shape: tuple[int, ...], entries: list[dict[str, Any]], what: str) -> np.ndarray:
     """values -> float64 (n, *shape) in one conversion; on a bad entry, name it."""
     items = values
-    for s in shape:                                   # fast path: nested lists/tuples of numbers
-        if set(map(type, items)) - {list, tuple} or set(map(len, items)) != {s}:
+    for k, s in enumerate(shape):                     # fast path: nested lists/tuples of numbers
+        if not set(map(type, items)) <= _SEQ or set(map(len, items)) != {s}:
             break
-        items = list(chain.from_iterable(items))
+        if k < len(shape) - 1:
+            items = list(chain.from_iterable(items))
     else:
         try:
-            return np.array(items, dtype=np.float64).reshape((len(values),) + shape)
+            return np.fromiter(chain.from_iterable(items), np.float64, len(items) * shape[-1]
+                               ).reshape((len(values),) + shape)
         except (ValueError, TypeError):
             pass
     try:
@@ -99,34 +104,40 @@ def _boxes(entries: list[dict[str, Any]], corner_keys: tuple[str, ...], rot_keys
     n = len(entries)
     corners = _first(entries, corner_keys)
     rots = _first(entries, rot_keys)
-    pose_form = [r is not None and d.get("center_cam") is not None and d.get("dimensions") is not None
-                 for d, r in zip(entries, rots)]
+    centers = [d.get("center_cam") for d in entries]
+    dims = [d.get("dimensions") for d in entries]
+    pose_form = np.fromiter(map(lambda r, c, w: r is not None and c is not None and w is not None, rots, centers, dims),
+                            bool, n)
+    has_c = np.fromiter(map(lambda c: c is not None, corners), bool, n)
     out = _Boxes(np.zeros((n, 8, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 3)))
-    ip = [i for i in range(n) if pose_form[i]]
-    ic = [i for i in range(n) if corners[i] is not None]
-    bad = [i for i in range(n) if not pose_form[i] and corners[i] is None]
-    if bad:
+    bad = np.flatnonzero(~pose_form & ~has_c)
+    if len(bad):
         raise ValueError(f"{_label(entries[bad[0]])} has no 3D box: needs one of {list(corner_keys)} or "
                          f"center_cam + dimensions + one of {list(rot_keys)}")
-    if ic:
-        sub = [entries[i] for i in ic]
+
+    def sub(values: list[Any], idx: np.ndarray) -> list[Any]:
+        return values if len(idx) == n else [values[i] for i in idx.tolist()]
+
+    ic = np.flatnonzero(has_c)
+    if len(ic):
         try:
-            C = _stack([corners[i] for i in ic], (8, 3), sub, "3D box corners")
+            C = _stack(sub(corners, ic), (8, 3), sub(entries, ic), "3D box corners")
         except ValueError as e:
             raise ValueError(f"3D box corners must be 8x3: {e}") from None
         out.corners[ic] = C
-    if ip:
-        sub = [entries[i] for i in ip]
+    ip = np.flatnonzero(pose_form)
+    if len(ip):
+        ents = sub(entries, ip)
         what = "rotation, center_cam or dimensions shape"
-        out.R[ip] = _stack([rots[i] for i in ip], (3, 3), sub, what)
-        out.center[ip] = _stack([entries[i]["center_cam"] for i in ip], (3,), sub, what)
-        out.dims[ip] = _stack([entries[i]["dimensions"] for i in ip], (3,), sub, what)
-    only_c = [i for i in ic if not pose_form[i]]
-    if only_c:
+        out.R[ip] = _stack(sub(rots, ip), (3, 3), ents, what)
+        out.center[ip] = _stack(sub(centers, ip), (3,), ents, what)
+        out.dims[ip] = _stack(sub(dims, ip), (3,), ents, what)
+    only_c = np.flatnonzero(has_c & ~pose_form)
+    if len(only_c):
         R, center, extent = pose_from_corners(out.corners[only_c])
         out.R[only_c], out.center[only_c], out.dims[only_c] = R, center, extent[:, [2, 1, 0]]
-    todo = [i for i in ip if corners[i] is None]
-    if todo:
+    todo = np.flatnonzero(pose_form & ~has_c)
+    if len(todo):
         out.corners[todo] = cuboid_corners(out.R[todo], out.center[todo], omni3d_extent(out.dims[todo]))
     return out
 
@@ -140,38 +151,79 @@ def _depths(entries: list[dict[str, Any]], boxes: _Boxes) -> np.ndarray:
     return z
 
 
-def _category_maps(gt: dict[str, Any], preds: list[dict[str, Any]]) -> tuple[dict[Any, str], list[str]]:
+def _entry_categories(entries: list[dict[str, Any]], id2name: dict[Any, str]) -> list[str]:
+    """Each entry's category name: ``category_name``, else the GT name of its ``category_id``."""
+    cats: list[Any] = [d.get("category_name") for d in entries]
+    if None in cats:
+        try:
+            cats = [id2name[d.get("category_id")] if n is None else n for n, d in zip(cats, entries)]
+        except KeyError:
+            bad = next(d.get("category_id") for n, d in zip(cats, entries)
+                       if n is None and d.get("category_id") not in id2name)
+            raise ValueError(f"category_id {bad} is not in the GT categories") from None
+    return cats
+
+
+def _category_maps(gt: dict[str, Any], preds: list[dict[str, Any]]) -> tuple[list[str], list[str], list[str]]:
+    """(the category of each GT annotation, of each prediction, all names: the GT's, then new ones
+    in first-seen order)."""
     id2name = {c["id"]: c["name"] for c in gt.get("categories", [])}
     names: list[str] = [c["name"] for c in gt.get("categories", [])]
-    for a in list(gt.get("annotations", [])) + list(preds):
-        n = a.get("category_name")
-        if n is None:
-            if a.get("category_id") not in id2name:
-                raise ValueError(f"category_id {a.get('category_id')} is not in the GT categories")
-            continue
-        if n not in names:
-            names.append(n)
-    return id2name, names
+    acat = _entry_categories(list(gt.get("annotations", [])), id2name)
+    pcat = _entry_categories(preds, id2name)
+    known = set(names)
+    names += [n for n in dict.fromkeys(chain(acat, pcat)) if n not in known]
+    return acat, pcat, names
 
 
-def _cat(a: dict[str, Any], id2name: dict[Any, str]) -> str:
-    return a["category_name"] if a.get("category_name") is not None else id2name[a["category_id"]]
+def _groups(image_ids: list[Any], cats: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Group index of each entry by (image id, category index), groups numbered in first-seen order;
+    and the category index of each group."""
+    n = len(image_ids)
+    if n and set(map(type, image_ids)) == {int}:        # integer ids: one np.unique
+        try:
+            ids = np.array(image_ids, dtype=np.int64)
+        except OverflowError:
+            ids = None
+        if ids is not None:
+            _, code = np.unique(ids, return_inverse=True)
+            c = np.array(cats, dtype=np.int64)
+            key = code.astype(np.int64) * (int(c.max()) + 1) + c
+            _, first, inv = np.unique(key, return_index=True, return_inverse=True)
+            rank = np.empty(len(first), dtype=np.int64)
+            rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+            return rank[inv.reshape(-1)], c[np.sort(first)]
+    group_of: dict[tuple[Any, int], int] = {}
+    grp = np.array([group_of.setdefault(k, len(group_of)) for k in zip(image_ids, cats)], dtype=np.int64)
+    return grp, np.array([k[1] for k in group_of], dtype=np.int64)
+
+
+def _scores(preds: list[dict[str, Any]]) -> np.ndarray:
+    """(N,) float64 scores: real, finite numbers (not bools); a bad or missing one is named."""
+    raw = [p.get("score", _MISSING) for p in preds]
+    if set(map(type, raw)) <= {float, int}:
+        try:
+            s = np.array(raw, dtype=np.float64)
+            if np.isfinite(s).all():
+                return s
+        except OverflowError:
+            pass
+    for i, v in enumerate(raw):
+        if v is _MISSING:
+            raise ValueError(f"prediction {i} has no score")
+    return np.array([real_number(f"prediction {i} score", v) for i, v in enumerate(raw)], dtype=np.float64)
+
+
+_MISSING = object()
 
 
 def _pair_ious(pc: np.ndarray, gc: np.ndarray, pair_p: np.ndarray, pair_g: np.ndarray) -> np.ndarray:
-    """IoU3D of the pairs (pc[pair_p[i]], gc[pair_g[i]]) -> (P,). Each box is fitted once; pairs
-    whose bounding spheres are apart (IoU exactly 0) are skipped before :func:`iou3d`."""
-    out = np.zeros(len(pair_p))
+    """IoU3D of the pairs (pc[pair_p[i]], gc[pair_g[i]]) -> (P,); each box is fitted once."""
     if not len(pair_p):
-        return out
-    cp, Ep = fit_boxes(pc, "prediction corners")
-    cg, Eg = fit_boxes(gc, "gt corners")
-    rp, rg = (0.5 * np.linalg.norm(E @ CORNER_SIGNS.T, axis=1).max(axis=1) for E in (Ep, Eg))  # circumradii
-    d2 = ((cp[pair_p] - cg[pair_g]) ** 2).sum(-1)
-    near = np.flatnonzero(d2 <= ((rp[pair_p] + rg[pair_g]) * (1 + 1e-9)) ** 2)
-    if len(near):
-        out[near] = iou3d(pc[pair_p[near]], gc[pair_g[near]], aligned=True)
-    return out
+        return np.zeros(0)
+    fp, fg = fitted(pc, "prediction corners"), fitted(gc, "gt corners")
+    inter = pair_intersections(fp, fg, pair_p, pair_g)
+    return iou_from_volumes(inter, fp.volume[pair_p], fg.volume[pair_g])
 
 
 def _last_argmax(s: np.ndarray) -> np.ndarray:
@@ -246,10 +298,13 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
         raise ValueError(f"iou_thresholds must be a non-empty list of IoUs in [0, 1], got {thr.tolist()}")
     max_dets = whole_number("max_dets", max_dets)
     bins = dict(DEPTH_BINS if depth_bins is None else depth_bins)
-    id2name, names = _category_maps(gt, preds)
+    acat, pcat, names = _category_maps(gt, preds)
+    cat_index = {n: k for k, n in enumerate(names)}
 
     # annotations without a valid 3D box (Omni3D stores -1 corners for them) take no part in 3D evaluation
-    anns = [a for a in gt.get("annotations", []) if a.get("valid3D", True) is not False]
+    valid = [a.get("valid3D", True) is not False for a in gt.get("annotations", [])]
+    anns = [a for a, v in zip(gt.get("annotations", []), valid) if v]
+    acat = [c for c, v in zip(acat, valid) if v]
     image_ids = {im["id"] for im in gt.get("images", [])}
     if image_ids:
         unknown = sorted({p["image_id"] for p in preds} - image_ids, key=str)
@@ -257,11 +312,7 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
             raise ValueError(f"predictions refer to image_ids not in the GT: {unknown[:10]}")
     gboxes = _boxes(anns, ("bbox3D_cam", "bbox3D"), ("R_cam", "pose"))
     pboxes = _boxes(preds, ("bbox3D", "bbox3D_cam"), ("pose", "R_cam"))
-    for i, p in enumerate(preds):
-        if "score" not in p:
-            raise ValueError(f"prediction {i} has no score")
-    scores = np.array([real_number(f"prediction {i} score", p["score"]) for i, p in enumerate(preds)],
-                      dtype=np.float64)
+    scores = _scores(preds)
     gdepth, ddepth = _depths(anns, gboxes), _depths(preds, pboxes)
 
     def gt_ignored(a: dict[str, Any]) -> bool:
@@ -270,12 +321,10 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
     gign = np.array([gt_ignored(a) for a in anns], dtype=bool)
 
     # groups (image, category) in first-seen order: annotations, then predictions
-    group_of: dict[tuple[Any, str], int] = {}
-    ggrp = np.array([group_of.setdefault((a["image_id"], _cat(a, id2name)), len(group_of)) for a in anns], np.int64)
-    pgrp = np.array([group_of.setdefault((p["image_id"], _cat(p, id2name)), len(group_of)) for p in preds], np.int64)
-    n_groups = len(group_of)
-    cat_index = {n: k for k, n in enumerate(names)}
-    group_cat = np.array([cat_index[key[1]] for key in group_of], dtype=np.int64)
+    grp, group_cat = _groups([a["image_id"] for a in anns] + [p["image_id"] for p in preds],
+                             [cat_index[c] for c in chain(acat, pcat)])
+    ggrp, pgrp = grp[:len(anns)], grp[len(anns):]
+    n_groups = len(group_cat)
     g_order = np.argsort(ggrp, kind="stable")                      # gts grouped, in input order
     ng = np.bincount(ggrp, minlength=n_groups)
     g_start = np.concatenate([[0], np.cumsum(ng)])[:-1]
