@@ -9,7 +9,8 @@ import numpy as np
 from ..geometry.camera import Camera
 from ..geometry.cuboids import EDGES
 from ..geometry.models import CameraModel, KannalaBrandt
-from ..model_transform import ModelTransform, model_rotation
+from ..model_transform import ModelTransform
+from ..transform import rotation
 from .draw import BOX_COLORS, Color, draw_segments, shade_invalid
 from .layout import grid
 
@@ -53,8 +54,8 @@ def fisheye_figure(image: np.ndarray, cam: Camera, corners: Any, yaw: float = 25
     T0 = ModelTransform(np.eye(3), cam, fish)  # the pinhole frame seen by the fisheye
     frame, seen = T0.warp_image(image), T0.valid_mask()
     f = focal or 0.9 * fish.K[0, 0]
-    rotated = model_rotation(fish, yaw=yaw, pitch=pitch, roll=roll, canvas="same")
-    rectified = model_rotation(fish, yaw=yaw, pitch=pitch, roll=roll, output="pinhole", focal=f, canvas="same")
+    rotated = rotation(fish, yaw=yaw, pitch=pitch, roll=roll, canvas="same")
+    rectified = rotation(fish, yaw=yaw, pitch=pitch, roll=roll, output="pinhole", focal=f, canvas="same")
     corners = np.asarray(corners, np.float64).reshape(-1, 8, 3)
     panels = []
     for model, img, valid, X in [(fish, frame, seen, corners)] + [
