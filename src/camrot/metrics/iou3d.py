@@ -96,14 +96,8 @@ def _corner_offsets(E: np.ndarray) -> np.ndarray:
     return np.swapaxes((E.reshape(-1, 3) @ _CORNER_SIGNS_T).reshape(len(E), 3, 8), 1, 2)
 
 
-def fit_boxes(corners: Any, name: str = "corners") -> tuple[np.ndarray, np.ndarray]:
-    """Fit parallelepipeds to (N, 8, 3) corners in Omni3D order.
-
-    Returns ``center`` (N, 3) and ``E`` (N, 3, 3) whose columns are the full edge vectors along
-    the object's x, y, z axes (corner i = center + E @ CORNER_SIGNS[i] / 2). Raises ``ValueError``
-    for non-finite input, corners that do not form a parallelepiped in that order, or boxes with
-    (near) zero volume.
-    """
+def _fit(corners: Any, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`fit_boxes` -> (center, E, volume (N,), circumradius (N,))."""
     c = real_array(name, corners, finite=False)
     if c.ndim != 3 or c.shape[1:] != (8, 3):
         raise ValueError(f"{name} must have shape (N, 8, 3), got {c.shape}")
@@ -114,14 +108,15 @@ def fit_boxes(corners: Any, name: str = "corners") -> tuple[np.ndarray, np.ndarr
     # E[:, :, j] = (sum of the corners with sign + on axis j - those with sign -) / 4: one flat product
     E = (np.swapaxes(c, 1, 2).reshape(-1, 8) @ CORNER_SIGNS).reshape(len(c), 3, 3) / 4.0
     if len(c) == 0:
-        return center, E
-    recon = center[:, None, :] + 0.5 * _corner_offsets(E)
-    resid = np.linalg.norm(recon - c, axis=-1).max(axis=1)
+        return center, E, np.zeros(0), np.zeros(0)
+    half = 0.5 * _corner_offsets(E)                      # (N, 8, 3) fitted corners about the centre
+    d = center[:, None, :] + half - c
+    resid = np.sqrt((d * d).sum(-1).max(axis=1))         # largest corner distance
     lengths = np.linalg.norm(E, axis=1)                  # (N, 3) edge lengths
     scale = lengths.max(axis=1)
     # allow the input's own rounding (e.g. float32 corners far from the origin)
     eps = np.finfo(np.asarray(corners).dtype).eps if np.issubdtype(np.asarray(corners).dtype, np.floating) else 0.0
-    tol = np.maximum(CORNER_RTOL * scale, 16 * eps * np.abs(c).max(axis=(1, 2)))
+    tol = np.maximum(CORNER_RTOL * scale, 16 * eps * np.abs(c).max(axis=(1, 2))) if eps else CORNER_RTOL * scale
     bad = np.flatnonzero(~(resid <= tol))
     if len(bad):
         raise ValueError(
@@ -138,13 +133,30 @@ def fit_boxes(corners: Any, name: str = "corners") -> tuple[np.ndarray, np.ndarr
     if len(bad):
         raise ValueError(f"{name}: boxes {bad[:10].tolist()} are degenerate (zero volume: smallest thickness "
                          f"{thick[bad[0]]:.3g} for largest edge {scale[bad[0]]:.3g})")
-    return center, E
+    radius = np.sqrt((half * half).sum(-1).max(axis=1))
+    return center, E, vol, radius
+
+
+def fit_boxes(corners: Any, name: str = "corners") -> tuple[np.ndarray, np.ndarray]:
+    """Fit parallelepipeds to (N, 8, 3) corners in Omni3D order.
+
+    Returns ``center`` (N, 3) and ``E`` (N, 3, 3) whose columns are the full edge vectors along
+    the object's x, y, z axes (corner i = center + E @ CORNER_SIGNS[i] / 2). Raises ``ValueError``
+    for non-finite input, corners that do not form a parallelepiped in that order, or boxes with
+    (near) zero volume.
+    """
+    return _fit(corners, name)[:2]
 
 
 def box_volume(corners: Any) -> np.ndarray:
     """Volumes (N,) of (N, 8, 3) boxes (Omni3D corner order)."""
     _, E = fit_boxes(corners)
     return np.abs(np.linalg.det(E))
+
+
+#: Face incidence of the edges among faces 0..n-1, (m, n) each (first face, second face), by n.
+_INCIDENCE = {n: (np.eye(n)[_EDGE_FIRST[:n * (n - 1) // 2]], np.eye(n)[_EDGE_SECOND[:n * (n - 1) // 2]])
+              for n in range(6, 12)}
 
 
 def _clip_volume(cb: np.ndarray, EB: np.ndarray, band: float = _TOL) -> tuple[np.ndarray, np.ndarray]:
@@ -197,14 +209,13 @@ def _clip_volume(cb: np.ndarray, EB: np.ndarray, band: float = _TOL) -> tuple[np
         inb = db <= band
         exit_m = ina > inb                               # a in, b out: the first face exits, the second enters
         entry_m = inb > ina                              # a out, b in: the first face enters, the second exits
-        F1 = np.eye(n)[_EDGE_FIRST[:m]]                  # (m, n) incidence
-        F2 = np.eye(n)[_EDGE_SECOND[:m]]
+        F1, F2 = _INCIDENCE[n]
         ef, nf = exit_m.astype(np.float64), entry_m.astype(np.float64)
         n_exit = ef @ F1 + nf @ F2                       # (P, n) exits per face
         n_entry = nf @ F1 + ef @ F2
         ok &= ((n_exit <= 1) & (n_exit == n_entry)).all(axis=1)
-        xe = np.zeros((3, P, n))                         # exit / entry point of each face
-        ye = np.zeros((3, P, n))
+        xe = Ea[:, :, m:m + n]                           # new edges (f, cap n), still zero: exit -> entry for f
+        ye = Eb[:, :, m:m + n]
         pp, ee = np.nonzero(exit_m)
         d0 = np.minimum(da[pp, ee], 0.0)
         d1 = db[pp, ee]
@@ -222,8 +233,6 @@ def _clip_volume(cb: np.ndarray, EB: np.ndarray, band: float = _TOL) -> tuple[np
         both_out = ~(ina | inb)
         np.copyto(a, 0.0, where=both_out[None])          # edges wholly outside collapse to the origin
         np.copyto(b, 0.0, where=both_out[None])
-        Ea[:, :, m:m + n] = xe                           # new edges (f, cap n): exit -> entry for f
-        Eb[:, :, m:m + n] = ye
         Q[i, :, n] = 0.5 * sg
         n += 1
 
@@ -303,10 +312,7 @@ class Fitted(NamedTuple):
 def fitted(corners: Any, name: str = "corners") -> Fitted:
     """Fit (N, 8, 3) corners once (:func:`fit_boxes`, same checks and errors) for
     :func:`pair_intersections`, with each box's volume and circumradius."""
-    c, E = fit_boxes(corners, name)
-    if len(E) == 0:
-        return Fitted(c, E, np.zeros(0), np.zeros(0))
-    return Fitted(c, E, np.abs(np.linalg.det(E)), 0.5 * np.linalg.norm(_corner_offsets(E), axis=2).max(axis=1))
+    return Fitted(*_fit(corners, name))
 
 
 def pair_intersections(a: Fitted, b: Fitted, ia: np.ndarray, ib: np.ndarray) -> np.ndarray:

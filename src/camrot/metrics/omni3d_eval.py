@@ -258,10 +258,11 @@ def _match_all(cand_iou: np.ndarray, n_cand: np.ndarray, gt_ign: np.ndarray, lo:
         iou = cand_iou[:k, c][:, None, None, :]
         ok = ~taken[:k] & (iou >= lo[None, None, :, None])
         reg = ok & regular[:k]
-        ign = ok & ignored[:k]
-        s_reg = np.where(reg, iou, -np.inf)
-        s_ign = np.where(ign, iou, -np.inf)
-        m = np.where(reg.any(-1), _last_argmax(s_reg), np.where(ign.any(-1), _last_argmax(s_ign), -1))
+        pick = np.where(reg.any(-1, keepdims=True), reg, ok & ignored[:k])    # the regular gts, else the ignored
+        if G == 1:
+            m = pick[..., 0].astype(np.int64) - 1
+        else:
+            m = np.where(pick.any(-1), _last_argmax(np.where(pick, iou, -np.inf)), -1)
         out[:k, c] = m
         kk, bb, tt = np.nonzero(m >= 0)
         taken[kk, bb, tt, m[kk, bb, tt]] = True
@@ -374,18 +375,20 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
         c_ = np.arange(int(nd.sum())) - np.repeat(np.concatenate([[0], np.cumsum(nd)])[:-1], nd)
         row_iou[r_, c_] = flat[row_start[det][r_] + c_]
         cand = (np.where(has[dgrp], row_iou, -np.inf) >= lo.min()).any(axis=1)
-        ci = np.flatnonzero(cand)
-        if len(ci):
-            cg = dgrp[ci]
+        # groups bucketed by their number of gts, so that the matching carries no padding slots
+        for n_gt in np.unique(nd[cand]).tolist():
+            ci = np.flatnonzero(cand & (nd == n_gt))
+            cg = dgrp[ci]                                            # non-decreasing: det is group-major
             groups_c, first, n_c = np.unique(cg, return_index=True, return_counts=True)
             by = np.argsort(-n_c, kind="stable")
             pos = np.empty(len(groups_c), dtype=np.int64)
             pos[by] = np.arange(len(groups_c))
-            k_of = pos[np.searchsorted(groups_c, cg)]
-            c_of = np.arange(len(ci)) - first[np.searchsorted(groups_c, cg)]
-            cube = np.zeros((len(groups_c), int(n_c.max()), max(Gmax, 1)))
-            cube[k_of, c_of] = row_iou[ci]
-            m = _match_all(cube, n_c[by], flags[groups_c[by]], lo)
+            at = np.searchsorted(groups_c, cg)
+            k_of = pos[at]
+            c_of = np.arange(len(ci)) - first[at]
+            cube = np.zeros((len(groups_c), int(n_c.max()), n_gt))
+            cube[k_of, c_of] = row_iou[ci, :n_gt]
+            m = _match_all(cube, n_c[by], flags[groups_c[by], :, :n_gt], lo)
             dtm[ci] = m[k_of, c_of]
     matched = dtm >= 0
     dflags = flags[dgrp]                                             # (D, B, G)
