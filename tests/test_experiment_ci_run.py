@@ -1,9 +1,12 @@
-"""The CI-sized synthetic experiment: 2 seeds, depth, arms none / 2DRot / 3DRot (about 5 minutes on 2 cores).
+"""The CI-sized synthetic experiment: depth, arms none / 2DRot / 3DRot, seeds 0-2, the issue's bounds.
 
-It trains the full-size runs of docs/experiments.md (1000 iterations each; fewer shrink the gain)
-and asserts the effects at about half of what these runs measured. It runs where
-``CAMROT_EXPERIMENT=1`` (scripts/test.sh, hence CI, sets it): on a shared developer machine a
-plain ``pytest`` skips it. Core env only: the numpy1 nox session ignores this file.
+These are 9 of the published table's runs (same configs: ``runner.plan("ci", ...)`` with
+``RunConfig``'s defaults), trained in 2 one-thread processes; see docs/experiments.md for the
+time it took. It asserts the bounds that issue 25 set, on the mean paired abs_rel change of
+3DRot: <= -10 % against none and <= -7 % against 2DRot at the +-10 deg test tilt, and at most
++5 % at the +-2 deg training tilt. It runs where ``CAMROT_EXPERIMENT=1`` (scripts/test.sh, hence
+CI, sets it): on a shared developer machine a plain ``pytest`` skips it. Core env only: the numpy1
+nox session ignores this file.
 """
 from __future__ import annotations
 
@@ -18,27 +21,22 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))     # the repo root
 
 pytest.importorskip("torch")
 
-from experiments.synthetic_3drot.report import paired_delta  # noqa: E402
-from experiments.synthetic_3drot.runner import run_many  # noqa: E402
-from experiments.synthetic_3drot.train import RunConfig  # noqa: E402
+from experiments.synthetic_3drot.report import BOUNDS, paired_delta  # noqa: E402
+from experiments.synthetic_3drot.runner import plan, run_many  # noqa: E402
+
+SEEDS = (0, 1, 2)
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(os.environ.get("CAMROT_EXPERIMENT") != "1",
-                    reason="trains 6 runs (~5 min on 2 idle cores); set CAMROT_EXPERIMENT=1, as scripts/test.sh does")
-def test_3drot_beats_none_and_2drot_off_the_training_poses():
-    configs = [RunConfig(task="depth", arm=a, seed=s) for s in (0, 1) for a in ("none", "2drot", "3drot")]
-    runs = run_many(configs, jobs=2, verbose=False)
-
-    def mean_delta(arm, base, tilt):
+                    reason="trains 9 runs on 2 cores; set CAMROT_EXPERIMENT=1, as scripts/test.sh does")
+def test_3drot_meets_the_issues_bounds():
+    runs = run_many(plan("ci", SEEDS), jobs=2, verbose=False)
+    assert BOUNDS == (("3drot", "none", "10", -0.10), ("3drot", "2drot", "10", -0.07), ("3drot", "none", "2", 0.05))
+    measured = {}
+    for arm, base, tilt, bound in BOUNDS:
         d = paired_delta(runs, "depth", arm, base, tilt, "abs_rel")
-        assert len(d) == 2
-        return float(np.mean(list(d.values())))
-
-    # measured on these six runs (docs/experiments.md): -10.1 / -7.4 % at 10 deg, -18.8 / -14.0 % at
-    # 15 deg, +4.8 % at the training poses; asserted at about half the gains
-    assert mean_delta("3drot", "none", "10") <= -0.05
-    assert mean_delta("3drot", "2drot", "10") <= -0.035
-    assert mean_delta("3drot", "none", "15") <= -0.09
-    assert mean_delta("3drot", "2drot", "15") <= -0.07
-    assert mean_delta("3drot", "none", "2") <= 0.10            # a small cost at the training poses
+        assert sorted(d) == list(SEEDS)
+        measured[(arm, base, tilt)] = (float(np.mean(list(d.values()))), bound)
+    failed = {k: v for k, v in measured.items() if v[0] > v[1]}
+    assert not failed, f"mean paired abs_rel change above the issue's bound (measured, bound): {failed}"

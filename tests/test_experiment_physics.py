@@ -13,7 +13,7 @@ torch = pytest.importorskip("torch")
 
 from camrot.baselines import rot2d_vs_roll  # noqa: E402
 from experiments.synthetic_3drot import report  # noqa: E402
-from experiments.synthetic_3drot.data import ARMS, Augmenter, train_set  # noqa: E402
+from experiments.synthetic_3drot.data import BOX_ARMS, Augmenter, train_set  # noqa: E402
 from experiments.synthetic_3drot.physics import physical_check  # noqa: E402
 from experiments.synthetic_3drot.scene import NYU_CAMERA, random_room, render  # noqa: E402
 from experiments.synthetic_3drot.train import RunConfig, run  # noqa: E402
@@ -53,7 +53,7 @@ def test_roll_only_2drot_nearly_equals_3drot_on_nyu_intrinsics():
     assert r["depth_rel_3drot"] < 0.01 and r["depth_rel_2drot"] < 0.01
 
 
-@pytest.mark.parametrize("arm", ARMS)
+@pytest.mark.parametrize("arm", BOX_ARMS)
 def test_arms_mark_invalid_pixels_and_do_not_mutate(arm):
     f = train_set(0, 6, 2.0, "box")
     before = (f.images.copy(), f.depth.copy(), f.box_R.copy())

@@ -1,30 +1,34 @@
-"""``python -m experiments.synthetic_3drot --task depth --seeds 0,1,2 --jobs 2`` (from the repo root).
+"""``python -m experiments.synthetic_3drot --plan table --jobs 1`` (from the repo root): the published runs.
 
-Writes ``<out>/runs.jsonl`` (one line per finished run), ``<out>/summary.md`` (tables) and
-``<out>/<task>.png`` (error vs test tilt). ``--report RUNS.jsonl`` only rebuilds tables and plots.
+Writes ``<out>/runs.jsonl`` (one line per finished run), ``<out>/summary.md`` (tables, paired 95 %
+intervals, the issue's bounds, the environments), ``<out>/<task>.png`` (every arm against the test
+tilt) and ``<out>/readme.md`` (the README's paragraph). ``--report RUNS.jsonl`` only rebuilds them.
+``--plan`` picks a set of runs (:data:`runner.PLANS`); without it, ``--arms`` x ``--seeds``.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 from .data import ARMS, TASKS
-from .report import plot, summary
-from .runner import load_jsonl, run_many
+from .report import plot, readme_paragraph, summary
+from .runner import PLANS, load_jsonl, plan, run_many
 from .train import RunConfig
 
-DEFAULT_ARMS = {"depth": ARMS, "box": ("none", "2drot", "3drot")}
+DEFAULT_ARMS = {"depth": ("none", "2drot", "3drot"), "box": ("none", "2drot", "3drot")}
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m experiments.synthetic_3drot", description=__doc__.splitlines()[0])
+    ap.add_argument("--plan", default=None, choices=sorted(PLANS), help="a named set of runs (overrides --arms)")
     ap.add_argument("--task", default="depth", choices=[*TASKS, "all"])
-    ap.add_argument("--seeds", default="0,1,2", help="comma-separated ints")
-    ap.add_argument("--arms", default=None, help=f"comma-separated, from {','.join(ARMS)} (default: all for "
-                                                 "depth; none,2drot,3drot for box)")
-    ap.add_argument("--jobs", type=int, default=2, help="parallel 1-thread processes")
+    ap.add_argument("--seeds", default="0,1,2,3,4", help="comma-separated ints")
+    ap.add_argument("--arms", default=None, help=f"comma-separated, from {','.join(ARMS)} (default: none,2drot,3drot)")
+    ap.add_argument("--jobs", type=int, default=1, help="parallel 1-thread processes (1: renders cached)")
     ap.add_argument("--iters", type=int, default=RunConfig.iters)
     ap.add_argument("--n-train", type=int, default=RunConfig.n_train)
     ap.add_argument("--train-tilt", type=float, default=RunConfig.train_tilt)
@@ -36,25 +40,36 @@ def main(argv: list[str] | None = None) -> int:
         runs = load_jsonl(a.report)
     else:
         seeds = [int(s) for s in a.seeds.split(",") if s.strip()]
-        tasks = list(TASKS) if a.task == "all" else [a.task]
-        configs = []
-        for task in tasks:
-            arms = a.arms.split(",") if a.arms else DEFAULT_ARMS[task]
-            bad = set(arms) - set(ARMS)
-            if bad:
-                ap.error(f"unknown arm(s) {sorted(bad)}; choose from {ARMS}")
-            configs += [RunConfig(task=task, arm=arm, seed=s, iters=a.iters, n_train=a.n_train,
-                                  train_tilt=a.train_tilt) for s in seeds for arm in arms]
-        # the headline arms first, so that a cut-short run still has every seed of them
-        configs.sort(key=lambda c: (c.task != "depth", c.arm not in ("none", "2drot", "3drot"), c.seed))
-        print(f"{len(configs)} runs on {a.jobs} process(es); JSONL: {a.out / 'runs.jsonl'}", file=sys.stderr)
+        if a.plan is not None:
+            configs = plan(a.plan, seeds)
+        else:
+            configs = []
+            for task in list(TASKS) if a.task == "all" else [a.task]:
+                arms = a.arms.split(",") if a.arms else DEFAULT_ARMS[task]
+                bad = set(arms) - set(ARMS)
+                if bad:
+                    ap.error(f"unknown arm(s) {sorted(bad)}; choose from {ARMS}")
+                size = {"width": 64, "height": 48} if task == "box" else {}
+                configs += [RunConfig(task=task, arm=arm, seed=s, iters=a.iters, n_train=a.n_train,
+                                      train_tilt=a.train_tilt, **size) for s in seeds for arm in arms]
+        jsonl = a.out / "runs.jsonl"
+        done = load_jsonl(jsonl) if jsonl.exists() else []
+        have = {json.dumps(r["config"], sort_keys=True) for r in done}
+        todo = [c for c in configs if json.dumps(asdict(c), sort_keys=True) not in have]
+        print(f"{len(todo)} runs on {a.jobs} process(es) ({len(configs) - len(todo)} already in {jsonl})",
+              file=sys.stderr)
         t0 = time.perf_counter()
-        runs = run_many(configs, jobs=a.jobs, jsonl=a.out / "runs.jsonl")
+        run_many(todo, jobs=a.jobs, jsonl=jsonl)
+        runs = load_jsonl(jsonl)
         print(f"done in {(time.perf_counter() - t0) / 60:.1f} min", file=sys.stderr)
     text = summary(runs)
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "summary.md").write_text(text + "\n")
     print(text)
+    if any(r["config"]["task"] == "depth" for r in runs):
+        para = readme_paragraph(runs)
+        (a.out / "readme.md").write_text(para + "\n")
+        print("\nREADME paragraph:\n\n" + para)
     for task in TASKS:
         if any(r["config"]["task"] == task for r in runs):
             try:

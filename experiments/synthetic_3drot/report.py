@@ -1,63 +1,139 @@
-"""Tables (mean +- std over seeds, per-seed paired deltas) and the error-vs-tilt plot."""
+"""Tables (mean +- std over seeds, paired 95 % confidence intervals over seeds), the all-arms figure,
+and the README / docs text, all from the runs' JSONL records.
+
+A run's *variant* is its arm plus its training tilt when that is not the design's +-2 deg (the
+wide-train control and the no-shift setting). Paired differences are relative, ``(a - b) / b`` on
+the same seed (same rooms, initial weights and batch order); their 95 % interval is the Student
+t-interval over seeds. A difference is *decided* when that interval excludes 0.
+"""
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
+from scipy import stats
 
 from .data import ARMS, LABELS
 
-#: the headline metric of each task (lower is better for all of them except 5GRAV)
+#: the headline metric of each task (lower is better for all of them except a1 and 5GRAV)
 METRICS = {"depth": ("abs_rel", "rmse", "a1"), "box": ("TRANS", "GRAV", "5GRAV")}
 HEADLINE = {"depth": "abs_rel", "box": "TRANS"}
+TRAIN_TILT = 2.0
+
+#: (variant, base): the comparisons of the published table, in order, with what each one tests
+COMPARISONS = (
+    ("3drot", "none", "3DRot against no augmentation"),
+    ("3drot", "2drot", "3DRot against the paper's 2DRot"),
+    ("3drot", "2drot_shift", "3DRot against the best 2D pipeline (roll + pitch shift)"),
+    ("3drot", "3drot_approx", "the exact depth update (same warps, values updated or not)"),
+    ("oracle", "3drot", "how far 3DRot is from true renders at its poses"),
+    ("3drot_mirror", "3drot", "adding the chirality-safe mirror"),
+    ("2drot", "none", "2DRot against no augmentation"),
+    ("2drot_shift", "none", "2DRot + shift against no augmentation"),
+    ("3drot_approx", "none", "3DRot-approx against no augmentation"),
+    ("3drot_roll", "2drot", "roll-only 3DRot against 2DRot (the control: nearly equal)"),
+    ("oracle", "none", "oracle against no augmentation"),
+    ("none@10", "none", "wide-train control: true renders at +-10 deg, no augmentation"),
+    ("3drot", "none@10", "3DRot against training on wide poses"),
+    ("3drot@8", "none@8", "no-shift setting: train and test at +-8 deg"),
+)
+
+#: the issue's bounds (CI asserts them): (variant, base, test tilt, bound on the mean paired change)
+BOUNDS = (("3drot", "none", "10", -0.10), ("3drot", "2drot", "10", -0.07), ("3drot", "none", "2", 0.05))
 
 
-def _arms(runs: list[dict]) -> list[str]:
-    present = {r["config"]["arm"] for r in runs}
-    return [a for a in ARMS if a in present]
+def variant(r: dict) -> str:
+    c = r["config"]
+    t = float(c.get("train_tilt", TRAIN_TILT))
+    return c["arm"] if t == TRAIN_TILT else f"{c['arm']}@{t:g}"
 
 
-def values(runs: list[dict], task: str, arm: str, tilt: str, metric: str) -> dict[int, float]:
-    """seed -> metric value."""
-    return {r["config"]["seed"]: r["metrics"][tilt][metric] for r in runs
-            if r["config"]["task"] == task and r["config"]["arm"] == arm}
+def label(v: str) -> str:
+    arm, _, t = v.partition("@")
+    return LABELS[arm] + (f", trained at ±{t}°" if t else "")
+
+
+def _variants(runs: list[dict]) -> list[str]:
+    present = {variant(r) for r in runs}
+    order = {a: i for i, a in enumerate(ARMS)}
+    return sorted(present, key=lambda v: (("@" in v), float(v.partition("@")[2] or 0), order[v.partition("@")[0]]))
+
+
+def _task(runs: list[dict], task: str) -> list[dict]:
+    return [r for r in runs if r["config"]["task"] == task]
+
+
+def values(runs: list[dict], task: str, var: str, tilt: str, metric: str) -> dict[int, float]:
+    """seed -> metric value of a variant (seeds whose run has that test tilt)."""
+    return {r["config"]["seed"]: r["metrics"][tilt][metric] for r in _task(runs, task)
+            if variant(r) == var and tilt in r["metrics"]}
 
 
 def paired_delta(runs: list[dict], task: str, arm: str, base: str, tilt: str, metric: str) -> dict[int, float]:
-    """seed -> relative change of ``arm`` against ``base`` on the same seed, (a - b) / b."""
+    """seed -> relative change of variant ``arm`` against ``base`` on the same seed, (a - b) / b."""
     a, b = values(runs, task, arm, tilt, metric), values(runs, task, base, tilt, metric)
     return {s: (a[s] - b[s]) / b[s] for s in sorted(set(a) & set(b))}
 
 
-def _tilts(runs: list[dict], task: str) -> list[str]:
-    r = next(r for r in runs if r["config"]["task"] == task)
-    return sorted(r["metrics"], key=float)
+def paired_ci(deltas: list[float] | np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
+    """(mean, low, high): the Student t-interval of the mean of paired differences (n >= 2)."""
+    d = np.asarray(deltas, dtype=np.float64)
+    if d.ndim != 1 or len(d) < 2:
+        raise ValueError(f"deltas must hold at least 2 paired differences, got {d.shape}")
+    m, se = float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d)))
+    h = float(stats.t.ppf(0.5 + level / 2, len(d) - 1)) * se
+    return m, m - h, m + h
+
+
+def _tilts(runs: list[dict]) -> list[str]:
+    return sorted({t for r in runs for t in r["metrics"]}, key=float)
 
 
 def table(runs: list[dict], task: str) -> str:
-    """Markdown: one row per arm, mean +- std over seeds of each metric at each test tilt."""
-    tilts, arms = _tilts(runs, task), _arms([r for r in runs if r["config"]["task"] == task])
+    """Markdown: one row per variant, mean +- std over seeds of each metric at each test tilt."""
+    runs = _task(runs, task)
+    tilts = _tilts(runs)
     cols = [(t, m) for m in METRICS[task] for t in tilts]
-    head = "| arm | seeds | " + " | ".join(f"{m} @ ±{t}°" for t, m in cols) + " |"
-    lines = [head, "|" + "---|" * (len(cols) + 2)]
-    for arm in arms:
+    lines = ["| arm | seeds | " + " | ".join(f"{m} @ ±{t}°" for t, m in cols) + " |", "|" + "---|" * (len(cols) + 2)]
+    for var in _variants(runs):
         cells = []
         for t, m in cols:
-            v = np.array(list(values(runs, task, arm, t, m).values()))
-            cells.append(f"{v.mean():.4g} ± {v.std(ddof=1) if len(v) > 1 else 0:.2g}")
-        n = len(values(runs, task, arm, tilts[0], METRICS[task][0]))
-        lines.append(f"| {LABELS[arm]} | {n} | " + " | ".join(cells) + " |")
+            v = np.array(list(values(runs, task, var, t, m).values()))
+            cells.append(f"{v.mean():.4g} ± {v.std(ddof=1) if len(v) > 1 else 0:.2g}" if len(v) else "—")
+        n = len({r["config"]["seed"] for r in runs if variant(r) == var})
+        lines.append(f"| {label(var)} | {n} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _cell(d: dict[int, float]) -> str:
+    if len(d) < 2:
+        return "—"
+    m, lo, hi = paired_ci(list(d.values()))
+    decided = "**" if lo > 0 or hi < 0 else ""
+    return f"{decided}{100 * m:+.1f}{decided} [{100 * lo:+.1f}, {100 * hi:+.1f}] ({len(d)})"
+
+
+def ci_table(runs: list[dict], task: str = "depth", metric: str | None = None) -> str:
+    """Markdown: each comparison's mean paired change (%) with its 95 % t-interval and the number of
+    seeds; bold where the interval excludes 0 (decided)."""
+    metric = metric or HEADLINE[task]
+    runs = _task(runs, task)
+    tilts, present = _tilts(runs), set(_variants(runs))
+    lines = [f"| {metric}, paired change (%) | tests | " + " | ".join(f"±{t}°" for t in tilts) + " |",
+             "|" + "---|" * (len(tilts) + 2)]
+    for a, b, what in COMPARISONS:
+        if a in present and b in present:
+            cells = [_cell(paired_delta(runs, task, a, b, t, metric)) for t in tilts]
+            lines.append(f"| {label(a)} vs {label(b)} | {what} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 def delta_table(runs: list[dict], task: str, metric: str | None = None) -> str:
-    """Markdown: per-seed paired relative deltas of each arm against ``none`` (and 3DRot against 2DRot)."""
+    """Markdown: the per-seed paired relative changes of each comparison, then their mean."""
     metric = metric or HEADLINE[task]
-    tilts = _tilts(runs, task)
-    arms = _arms([r for r in runs if r["config"]["task"] == task])
-    pairs = [(a, "none") for a in arms if a != "none"]
-    if "3drot" in arms and "2drot" in arms:
-        pairs.append(("3drot", "2drot"))
+    runs = _task(runs, task)
+    tilts, present = _tilts(runs), set(_variants(runs))
+    pairs = [(a, b) for a, b, _ in COMPARISONS if a in present and b in present]
     lines = [f"| {metric}: arm vs base | " + " | ".join(f"±{t}°: per seed → mean" for t in tilts) + " |",
              "|" + "---|" * (len(tilts) + 1)]
     for a, b in pairs:
@@ -65,34 +141,71 @@ def delta_table(runs: list[dict], task: str, metric: str | None = None) -> str:
         for t in tilts:
             d = paired_delta(runs, task, a, b, t, metric)
             per = ", ".join(f"{100 * v:+.1f}" for v in d.values())
-            cells.append(f"{per} → **{100 * np.mean(list(d.values())):+.1f}%**")
-        lines.append(f"| {LABELS[a]} vs {LABELS[b]} | " + " | ".join(cells) + " |")
+            cells.append(f"{per} → **{100 * np.mean(list(d.values())):+.1f}%**" if d else "—")
+        lines.append(f"| {label(a)} vs {label(b)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def bounds(runs: list[dict], task: str = "depth") -> list[tuple[str, float, float, bool]]:
+    """The issue's bounds: (description, bound, measured mean paired change, held)."""
+    out = []
+    for a, b, t, bound in BOUNDS:
+        d = paired_delta(runs, task, a, b, t, HEADLINE[task])
+        if d:
+            m = float(np.mean(list(d.values())))
+            out.append((f"{label(a)} vs {label(b)} at ±{t}°", bound, m, m <= bound))
+    return out
+
+
+def environments(runs: list[dict]) -> str:
+    """Markdown: the distinct (torch, numpy, OpenCV, CPU, threads) of the runs, with run counts."""
+    keys = ("torch", "numpy", "opencv", "python", "cpu", "torch_threads", "deterministic")
+    seen: dict[tuple, int] = {}
+    for r in runs:
+        e = r.get("env") or {}
+        k = tuple(e.get(x, "?") for x in keys)
+        seen[k] = seen.get(k, 0) + 1
+    lines = ["| " + " | ".join(keys) + " | runs |", "|" + "---|" * (len(keys) + 1)]
+    lines += ["| " + " | ".join(str(x) for x in k) + f" | {n} |" for k, n in seen.items()]
     return "\n".join(lines)
 
 
 def plot(runs: list[dict], task: str, path: Path, metric: str | None = None) -> Path:
-    """Error vs test tilt per arm: mean over seeds, a band from the lowest to the highest seed."""
+    """One figure, every variant against the test tilt: left the mean metric over seeds, right the
+    mean paired change against ``none`` with its 95 % t-interval."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     metric = metric or HEADLINE[task]
-    tilts = _tilts(runs, task)
-    x = np.array([float(t) for t in tilts])
-    fig, ax = plt.subplots(figsize=(5.2, 3.6), dpi=120)
-    for arm in _arms([r for r in runs if r["config"]["task"] == task]):
-        v = np.array([[values(runs, task, arm, t, metric)[s] for t in tilts]
-                      for s in sorted(values(runs, task, arm, tilts[0], metric))])
-        line, = ax.plot(x, v.mean(0), marker="o", label=f"{LABELS[arm]} ({len(v)} seeds)")
-        ax.fill_between(x, v.min(0), v.max(0), color=line.get_color(), alpha=0.18, lw=0)
-    ax.axvspan(0, 2, color="0.9", zorder=0)
-    ax.text(0.2, ax.get_ylim()[1], "train\nposes", va="top", fontsize=7, color="0.4")
-    ax.set_xlabel("test camera tilt: pitch, roll ~ U(±t) degrees")
-    ax.set_ylabel(metric + (" (cm)" if metric == "TRANS" else ""))
-    ax.set_title(f"synthetic rooms, {task}: trained at ±2°; bands: seed min to max", fontsize=9)
-    ax.set_xticks(x)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    runs = _task(runs, task)
+    tilts = _tilts(runs)
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 4.2), dpi=110)
+    for i, var in enumerate(_variants(runs)):
+        xs = [float(t) for t in tilts if values(runs, task, var, t, metric)]
+        ys = [np.mean(list(values(runs, task, var, f"{x:g}", metric).values())) for x in xs]
+        style = dict(marker="os^vD<>ph*"[i % 10], ls="--" if "@" in var else "-", lw=1.2, ms=4)
+        line, = ax0.plot(xs, ys, label=label(var), **style)
+        if var == "none":
+            continue
+        pts = [(x, paired_delta(runs, task, var, "none", f"{x:g}", metric)) for x in xs]
+        pts = [(x, paired_ci(list(d.values()))) for x, d in pts if len(d) >= 2]
+        if pts:
+            off = 0.12 * (i - len(_variants(runs)) / 2)
+            x = np.array([p[0] for p in pts]) + off
+            m, lo, hi = (np.array([100 * p[1][k] for p in pts]) for k in range(3))
+            ax1.errorbar(x, m, yerr=[m - lo, hi - m], color=line.get_color(), capsize=2, **style)
+    ax1.axhline(0, color="0.5", lw=0.8)
+    for ax in (ax0, ax1):
+        ax.axvspan(0, TRAIN_TILT, color="0.92", zorder=0)
+        ax.set_xticks([float(t) for t in tilts])
+        ax.set_xlabel("test camera tilt: pitch, roll ~ U(±t) degrees")
+        ax.grid(alpha=0.3)
+    ax0.set_ylabel(f"{metric} (mean over seeds)")
+    ax1.set_ylabel(f"{metric}: paired change vs none (%), 95% CI")
+    ax0.set_title(f"synthetic rooms, {task}: trained at ±{TRAIN_TILT:g}° unless stated", fontsize=9)
+    ax1.set_title("per-seed paired change against none (t-interval over seeds)", fontsize=9)
+    ax0.legend(fontsize=6.5)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
@@ -100,11 +213,54 @@ def plot(runs: list[dict], task: str, path: Path, metric: str | None = None) -> 
     return path
 
 
+def _mean_delta(runs: list[dict], a: str, b: str, t: str) -> str:
+    d = paired_delta(runs, "depth", a, b, t, "abs_rel")
+    if len(d) < 2:
+        return "n/a"
+    m, lo, hi = paired_ci(list(d.values()))
+    return f"{100 * m:+.1f} % [{100 * lo:+.1f}, {100 * hi:+.1f}]"
+
+
+def readme_paragraph(runs: list[dict]) -> str:
+    """The README's experiment paragraph, from the runs."""
+    runs = _task(runs, "depth")
+    n = len({r["config"]["seed"] for r in runs if variant(r) == "3drot"})
+    c = runs[0]["config"]
+    b = {d: (m, ok) for d, _, m, ok in bounds(runs)}
+    held = all(ok for _, ok in b.values())
+    f = _mean_delta
+    return (
+        f"`python -m experiments.synthetic_3drot --plan table` renders indoor rooms with an exact numpy ray "
+        f"caster (NYU-scaled K), checks that 3DRot of a render *is* the render from the rotated camera (depth "
+        f"median error 0.4 %, cuboids exact to 1e-15; 2DRot: 5.8 %), and trains a tiny U-Net for depth "
+        f"({c['width']} × {c['height']}, {c['iters']} iterations) at camera tilts of ±2°, testing at ±2°, ±10° "
+        f"and ±15°. Over {n} paired seeds (mean change of abs_rel, 95 % CI), 3DRot (pitch and roll ±8°) changes "
+        f"abs_rel by {f(runs, '3drot', 'none', '10')} at ±10° against no augmentation, by "
+        f"{f(runs, '3drot', '2drot', '10')} against the paper's 2DRot, by "
+        f"{f(runs, '3drot', '2drot_shift', '10')} against 2DRot plus the pitch's image shift, and by "
+        f"{f(runs, '3drot', '3drot_approx', '10')} against the same warps without the depth-value update; "
+        f"at the training poses it changes it by {f(runs, '3drot', 'none', '2')}. "
+        + ("The issue's bounds (≤ −10 % vs none, ≤ −7 % vs 2DRot at ±10°, ≤ +5 % at ±2°) hold. " if held else
+           "Not all of the issue's bounds (≤ −10 % vs none, ≤ −7 % vs 2DRot at ±10°, ≤ +5 % at ±2°) hold: "
+           "see docs/experiments.md. ")
+        + f"Where training and test share one pose distribution (±8°), 3DRot changes abs_rel by "
+        f"{f(runs, '3drot@8', 'none@8', '8')}. A tiny model on clean synthetic rooms: it shows the mechanism, "
+        f"not the size of the gain on real data. Set-up, every arm (oracle, 2DRot + shift, 3DRot-approx, mirror, "
+        f"wide-train), confidence intervals and what the experiment does not show: "
+        f"[docs/experiments.md](docs/experiments.md).")
+
+
 def summary(runs: list[dict]) -> str:
     """All tables of all tasks present, as markdown."""
     parts = []
     for task in ("depth", "box"):
-        if any(r["config"]["task"] == task for r in runs):
-            parts += [f"### {task}", "", table(runs, task), "", "Per-seed paired deltas (%):", "",
-                      delta_table(runs, task), ""]
+        if _task(runs, task):
+            parts += [f"### {task}", "", table(runs, task), "",
+                      "Paired change against the base, mean over seeds with the 95 % t-interval and the number of "
+                      "seeds; **bold**: the interval excludes 0 (decided).", "", ci_table(runs, task), ""]
+    if _task(runs, "depth"):
+        parts += ["Bounds of the issue (mean paired abs_rel change):", ""]
+        parts += [f"- {d}: {100 * m:+.1f} % (bound {100 * bd:+.0f} %): {'holds' if ok else 'DOES NOT HOLD'}"
+                  for d, bd, m, ok in bounds(runs)]
+        parts += ["", "Environments of the runs:", "", environments(runs), ""]
     return "\n".join(parts)

@@ -13,7 +13,8 @@ from .train import RunConfig, RunResult, run
 
 
 def _name(cfg: RunConfig) -> str:
-    return f"{cfg.task}/{cfg.arm}/seed{cfg.seed}"
+    tilt = "" if cfg.train_tilt == RunConfig.train_tilt else f"@{cfg.train_tilt:g}"
+    return f"{cfg.task}/{cfg.arm}{tilt}/seed{cfg.seed}"
 
 
 def _worker(cfg: RunConfig, verbose: bool) -> dict:
@@ -55,7 +56,7 @@ def run_many(configs: Iterable[RunConfig], jobs: int = 2, jsonl: Path | None = N
             print(f"[{len(out)}/{len(configs)}] {_name(configs[i]):<28} {vals}  ({rec['train_s']:.0f} s train; "
                   f"elapsed {el / 60:.1f} min, eta {eta / 60:.1f} min)", file=sys.stderr, flush=True)
 
-    if jobs == 1:
+    if jobs == 1:      # in this process: the training and test renders are cached across runs
         for i, c in enumerate(configs):
             done(i, _worker(c, verbose))
     else:
@@ -72,14 +73,37 @@ def run_many(configs: Iterable[RunConfig], jobs: int = 2, jsonl: Path | None = N
 
 
 def load_jsonl(path: Path) -> list[dict]:
-    """Runs from a JSONL file (a later line for the same task/arm/seed/iters replaces an earlier one)."""
+    """Runs from a JSONL file (a later line for the same config replaces an earlier one)."""
     recs: dict[tuple, dict] = {}
     for line in Path(path).read_text().splitlines():
         if line.strip():
             r = json.loads(line)
             c = r["config"]
-            recs[(c["task"], c["arm"], c["seed"], c["iters"], c["n_train"])] = r
+            recs[json.dumps(c, sort_keys=True)] = r
     return list(recs.values())
 
 
-__all__ = ["run_many", "load_jsonl", "RunConfig", "RunResult"]
+__all__ = ["run_many", "load_jsonl", "plan", "PLANS", "RunConfig", "RunResult"]
+
+
+#: the arms that every seed of the published table has, and those that fewer seeds have
+CORE_ARMS = ("none", "2drot", "3drot", "3drot_approx", "2drot_shift", "oracle")
+EXTRA = (("3drot_roll", 2.0), ("3drot_mirror", 2.0), ("none", 10.0), ("none", 8.0), ("3drot", 8.0))
+NO_SHIFT_TILTS = (2.0, 8.0, 10.0, 15.0)
+PLANS = {"table": "the published table: CORE_ARMS on every seed, then EXTRA on the first EXTRA_SEEDS seeds",
+         "ci": "the CI-sized check: none / 2DRot / 3DRot"}
+EXTRA_SEEDS = 3
+
+
+def plan(name: str, seeds: Iterable[int]) -> list[RunConfig]:
+    """The configs of a named plan (:data:`PLANS`), seed-major so that a run cut short keeps whole seeds."""
+    seeds = list(seeds)
+    if name == "ci":
+        return [RunConfig(arm=a, seed=s) for s in seeds for a in ("none", "2drot", "3drot")]
+    if name != "table":
+        raise ValueError(f"plan must be one of {sorted(PLANS)}, got {name!r}")
+    out = [RunConfig(arm=a, seed=s) for s in seeds for a in CORE_ARMS]
+    for s in seeds[:EXTRA_SEEDS]:
+        out += [RunConfig(arm=a, seed=s, train_tilt=t, test_tilts=NO_SHIFT_TILTS if t == 8.0 else RunConfig.test_tilts)
+                for a, t in EXTRA]
+    return out
