@@ -383,3 +383,97 @@ def test_blocked_evaluation_matches():
         np.testing.assert_allclose(_pairwise(A, B, aligned=False, block=block)[0], full, atol=1e-14)
         np.testing.assert_allclose(_pairwise(A, B[:9].repeat(2, 0)[:13], aligned=True, block=block)[0],
                                    _pairwise(A, B[:9].repeat(2, 0)[:13], aligned=True)[0], atol=1e-14)
+
+
+# ---- fast paths: exact rejection, one fit per box, chunks ordered by the planes crossed -----
+
+def clip_only(A, B):
+    """Intersection volumes of aligned pairs by the clipper alone, one pair per call: no bounding
+    sphere, separating-axis or containment shortcut, and no plane skipped for a chunk."""
+    from camrot.metrics.iou3d import _clip_volume, fit_boxes
+    ca, EA = fit_boxes(A)
+    cb, EB = fit_boxes(B)
+    out = np.zeros(len(A))
+    for i in range(len(A)):
+        inv = np.linalg.inv(EA[i])
+        v, ok = _clip_volume((inv @ (cb[i] - ca[i]))[None], (inv @ EB[i])[None])
+        assert ok.all()
+        out[i] = v[0] * abs(np.linalg.det(EA[i]))
+    return out
+
+
+@st.composite
+def touching_pairs(draw, n=12):
+    """Pairs of boxes at distances around contact: centres (r_A + r_B) * f apart, f in [0.2, 1.1]
+    of the circumradii's sum, so that spheres overlap and the boxes may or may not meet."""
+    seed = draw(st.integers(0, 2**31 - 1))
+    rng = np.random.default_rng(seed)
+    flat = draw(st.booleans())                            # yaw-only pairs share the y axis (coplanar faces)
+    def rots():
+        return np.stack([rot_y(a) for a in rng.uniform(-np.pi, np.pi, n)]) if flat else \
+            Rotation.random(n, random_state=int(rng.integers(1 << 31))).as_matrix()
+    ea, eb = rng.uniform(0.2, 3.0, (n, 3)), rng.uniform(0.2, 3.0, (n, 3))
+    ra, rb = np.linalg.norm(ea, axis=1) / 2, np.linalg.norm(eb, axis=1) / 2
+    d = rng.normal(size=(n, 3))
+    if flat:
+        d[:, 1] *= 0.1
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    ca = rng.uniform(-20, 20, (n, 3))
+    cb = ca + d * ((ra + rb) * rng.uniform(0.2, 1.1, n))[:, None]
+    return boxes(rots(), ca, ea), boxes(rots(), cb, eb)
+
+
+@settings(max_examples=60, deadline=None)
+@given(touching_pairs())
+def test_rejection_never_drops_an_overlapping_pair(pair):
+    # the shortcuts (spheres, separating axes, containment) must give exactly what the clipper gives
+    A, B = pair
+    fast = intersection_volume(A, B, aligned=True)
+    slow = clip_only(A, B)
+    vol = np.minimum(box_volume(A), box_volume(B))
+    assert ((slow > 1e-12 * vol) <= (fast > 0)).all()      # no pair with a positive volume is rejected
+    np.testing.assert_allclose(fast, slow, rtol=1e-9, atol=1e-12 * vol.max())
+
+
+def test_rejection_and_clipper_match_bruteforce_near_contact():
+    rng = np.random.default_rng(21)
+    for flat in (False, True):
+        n = 40
+        R = np.stack([rot_y(a) for a in rng.uniform(-3, 3, 2 * n)]) if flat else \
+            Rotation.random(2 * n, random_state=5).as_matrix()
+        e = rng.uniform(0.3, 2.5, (2 * n, 3))
+        ca = rng.uniform(-5, 5, (n, 3))
+        cb = ca + rng.normal(size=(n, 3)) * 1.2
+        A, B = boxes(R[:n], ca, e[:n]), boxes(R[n:], cb, e[n:])
+        got = iou3d(A, B, aligned=True)
+        want = np.array([iou3d_bruteforce(A[i:i + 1], B[i:i + 1])[0, 0] for i in range(n)])
+        assert ((got > 0) == (want > 1e-12)).all()
+        np.testing.assert_allclose(got, want, atol=1e-9)
+
+
+def test_fitted_pairs_equal_iou3d():
+    # pair_intersections on boxes fitted once gives iou3d's aligned result (up to the common offset)
+    from camrot.metrics.iou3d import fitted, iou_from_volumes, pair_intersections
+    rng = np.random.default_rng(22)
+    A, B = random_boxes(rng, 30), random_boxes(rng, 20)
+    fa, fb = fitted(A), fitted(B)
+    ia, ib = rng.integers(0, 30, 200), rng.integers(0, 20, 200)
+    got = iou_from_volumes(pair_intersections(fa, fb, ia, ib), fa.volume[ia], fb.volume[ib])
+    np.testing.assert_allclose(got, iou3d(A, B)[ia, ib], atol=1e-13)
+    assert (got > 0).mean() > 0.3
+    np.testing.assert_array_equal(fa.volume, box_volume(A))
+    # the circumradius is the farthest corner from the centre
+    np.testing.assert_allclose(fa.radius, np.linalg.norm(A - A.mean(1, keepdims=True), axis=2).max(1), rtol=1e-12)
+
+
+def test_plane_ordered_chunks_equal_one_pair_per_chunk():
+    # the clipper skips the planes that no pair of a chunk crosses; chunking must not change results
+    from camrot.metrics.iou3d import _pair_volumes, fit_boxes
+    rng = np.random.default_rng(23)
+    A, B = random_boxes(rng, 300, spread=0.8), random_boxes(rng, 300, spread=0.8)
+    ca, EA = fit_boxes(A)
+    cb, EB = fit_boxes(B)
+    ref = _pair_volumes(ca, EA, cb, EB, chunk=1)
+    assert (ref > 0).mean() > 0.5
+    for chunk in (7, 64, 512):
+        np.testing.assert_allclose(_pair_volumes(ca, EA, cb, EB, chunk=chunk), ref, rtol=1e-12, atol=1e-15)

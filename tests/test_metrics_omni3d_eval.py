@@ -163,3 +163,46 @@ def test_bad_prediction_entry_is_named():
     with pytest.raises(ValueError, match="has no 3D box"):
         evaluate_omni3d(gt, bad)
     assert preds[1]["center_cam"] != [1.0, 2.0]               # the caller's list is untouched
+
+
+@settings(max_examples=40, deadline=None)
+@given(ids=st.lists(st.integers(-3, 6), max_size=30), data=st.data())
+def test_groups_integer_path_equals_first_seen_dict(ids, data):
+    # integer image ids take a vectorised path; it must number groups as a first-seen dict does
+    from camrot.metrics.omni3d_eval import _groups
+    cats = data.draw(st.lists(st.integers(0, 3), min_size=len(ids), max_size=len(ids)))
+    want: dict = {}
+    grp_want = [want.setdefault(k, len(want)) for k in zip(ids, cats)]
+    grp, group_cat = _groups(ids, cats)
+    assert grp.tolist() == grp_want
+    assert group_cat.tolist() == [c for _, c in want]
+    grp_s, cat_s = _groups([f"im{i}" for i in ids], cats)            # string ids: the dict path
+    assert grp_s.tolist() == grp_want and cat_s.tolist() == group_cat.tolist()
+
+
+def test_string_image_ids_give_the_same_result():
+    gt, preds = make_case(7, 5, 4, 12, 0)
+    res = evaluate_omni3d(gt, preds)
+    name = {i: f"img-{i}" for i in range(5)}
+    gt_s = dict(gt, images=[{"id": name[im["id"]]} for im in gt["images"]],
+                annotations=[dict(a, image_id=name[a["image_id"]]) for a in gt["annotations"]])
+    res_s = evaluate_omni3d(gt_s, [dict(p, image_id=name[p["image_id"]]) for p in preds])
+    np.testing.assert_equal(res_s["per_category"], res["per_category"])      # NaN == NaN here
+    assert res_s["matches"] == res["matches"]
+    assert res["overall"]["matched_pairs"] > 0
+
+
+@pytest.mark.parametrize("score, err", [(True, TypeError), ("0.5", TypeError), (float("nan"), ValueError),
+                                        (None, TypeError)])
+def test_bad_score_is_named(score, err):
+    gt, preds = make_case(1, 4, 3, 10, 0)
+    bad = [dict(p) for p in preds]
+    bad[2]["score"] = score
+    with pytest.raises(err, match="prediction 2 score"):
+        evaluate_omni3d(gt, bad)
+    del bad[2]["score"]
+    with pytest.raises(ValueError, match="prediction 2 has no score"):
+        evaluate_omni3d(gt, bad)
+    ok = [dict(p, score=np.float32(p["score"])) for p in preds]        # numpy scalars take the slow path
+    same = [dict(p, score=float(np.float32(p["score"]))) for p in preds]
+    np.testing.assert_equal(evaluate_omni3d(gt, ok)["per_category"], evaluate_omni3d(gt, same)["per_category"])
