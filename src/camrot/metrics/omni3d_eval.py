@@ -367,14 +367,13 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
             flags[:, b] = np.where(has, ig.astype(np.int8), -1)
 
     # candidates: detections with an IoU >= the lowest threshold somewhere in their group
-    dtm = np.full((len(det), Bn, T), -1, dtype=np.int64)             # matched slot
+    matched = np.zeros((len(det), Bn, T), dtype=bool)
+    dt_ig = np.zeros((len(det), Bn, T), dtype=bool)                  # matched to an ignored gt, or outside the bin
     if n_pairs and T:
-        row_iou = np.zeros((len(det), max(Gmax, 1)))
+        cand_p = np.zeros(len(preds), dtype=bool)
+        cand_p[pair_p[flat >= lo.min()]] = True
+        cand = cand_p[det]
         nd = ng[dgrp]
-        r_ = np.repeat(np.arange(len(det)), nd)
-        c_ = np.arange(int(nd.sum())) - np.repeat(np.concatenate([[0], np.cumsum(nd)])[:-1], nd)
-        row_iou[r_, c_] = flat[row_start[det][r_] + c_]
-        cand = (np.where(has[dgrp], row_iou, -np.inf) >= lo.min()).any(axis=1)
         # groups bucketed by their number of gts, so that the matching carries no padding slots
         for n_gt in np.unique(nd[cand]).tolist():
             ci = np.flatnonzero(cand & (nd == n_gt))
@@ -387,14 +386,11 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
             k_of = pos[at]
             c_of = np.arange(len(ci)) - first[at]
             cube = np.zeros((len(groups_c), int(n_c.max()), n_gt))
-            cube[k_of, c_of] = row_iou[ci, :n_gt]
-            m = _match_all(cube, n_c[by], flags[groups_c[by], :, :n_gt], lo)
-            dtm[ci] = m[k_of, c_of]
-    matched = dtm >= 0
-    dflags = flags[dgrp]                                             # (D, B, G)
-    dt_ig = np.zeros_like(matched)
-    dd, bb, tt = np.nonzero(matched)
-    dt_ig[dd, bb, tt] = dflags[dd, bb, dtm[dd, bb, tt]] == 1
+            cube[k_of, c_of] = flat[row_start[det[ci]][:, None] + np.arange(n_gt)]
+            m = _match_all(cube, n_c[by], flags[groups_c[by], :, :n_gt], lo)[k_of, c_of]   # (len(ci), B, T)
+            hit = m >= 0
+            matched[ci] = hit
+            dt_ig[ci] = hit & (np.take_along_axis(flags[cg, :, :n_gt], np.maximum(m, 0), axis=2) == 1)
     for b, (blo, bhi) in enumerate(bins.values()):
         outside = (ddepth[det] < blo) | (ddepth[det] > bhi)
         dt_ig[:, b] |= ~matched[:, b] & outside[:, None]
