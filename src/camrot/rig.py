@@ -551,11 +551,13 @@ def _may_see(T: AnyTransform, c: np.ndarray, r: np.ndarray) -> np.ndarray:
     centre's ray is inside its field of view (that part of :data:`MODEL_LABEL_RULE`)."""
     if isinstance(T.dst, CameraModel):
         return T.dst.project(c)[1] if len(c) else np.zeros(0, bool)
-    rays = T.dst.rays(T.dst.corners())                        # (4, 3), the canvas corners
-    n = np.cross(rays, np.roll(rays, -1, axis=0))
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    n *= np.sign(n @ rays.mean(0))[:, None]                    # inward: the mean corner ray is inside
-    return (c[:, 2] > 0) & ((c @ n.T) >= -r[:, None]).all(1)
+    a = T.dst.rays(T.dst.corners())                           # (4, 3), the canvas corners
+    b = a[[1, 2, 3, 0]]
+    n = a[:, [1, 2, 0]] * b[:, [2, 0, 1]] - a[:, [2, 0, 1]] * b[:, [1, 2, 0]]   # a x b: each side's plane
+    n *= (np.sign(n @ a.sum(0)) / np.sqrt((n * n).sum(1)))[:, None]  # unit, inward (the mean corner ray is inside)
+    d = c @ n.T
+    d += r[:, None]
+    return (c[:, 2] > 0) & (d >= 0).all(1)
 
 
 def camera_labels(T: AnyTransform, instances: Mapping[str, Any], boxes: Any = None, lidar2cam: Any = None,

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import functools
 import math
+import sys
+import threading
 from typing import Any
 
 import cv2
@@ -19,6 +21,7 @@ from ..geometry.homography import apply_homography, may_fall_behind, w_plane
 from ..geometry.sampling import Interpolation, check_interpolation, inside_canvas
 
 __all__ = ["Interpolation", "behind_mask", "clear_outside", "edge_band", "footprint_mask", "interpolation_flag",
+           "set_mask_pool_bytes",
            "transform_points", "update_by_w", "warp"]
 
 _FLAGS = {"nearest": cv2.INTER_NEAREST, "bilinear": cv2.INTER_LINEAR, "bicubic": cv2.INTER_CUBIC}
@@ -175,6 +178,59 @@ def _gather_nearest(img: np.ndarray, H: np.ndarray, size: tuple[int, int], fill:
     return out
 
 
+class _MaskPool:
+    """Recycled bool buffers for footprint masks.
+
+    A fresh 1600x900-sized mask costs about 470 page faults, in a rig sample more than computing it. A
+    buffer is handed out again only when nothing but the pool refers to it (CPython's reference count:
+    the caller dropped every mask viewing it), so each caller still gets an array nobody else holds.
+    """
+
+    def __init__(self, max_bytes: int = 64 << 20) -> None:
+        self.max_bytes = max_bytes
+        self._bufs: list[np.ndarray] = []
+        self._lock = threading.Lock()
+
+    def take(self, height: int, width: int) -> np.ndarray:
+        """An uninitialised writeable C-contiguous bool (height, width) array."""
+        n = height * width
+        if not _GIL:  # reference counts are not exact without the GIL: fresh memory
+            return np.empty((height, width), bool)
+        with self._lock:
+            bufs, best, best_size = self._bufs, -1, 0
+            for i in range(len(bufs)):
+                size = bufs[i].size
+                # free: 2 references, the list's and getrefcount's argument (a mask viewing it adds its own)
+                if n <= size <= 2 * n and (best < 0 or size < best_size) and sys.getrefcount(bufs[i]) == 2:
+                    best, best_size = i, size
+            if best >= 0:
+                return bufs[best][:n].reshape(height, width)
+            b = np.empty(n, bool)
+            if n and sum(x.size for x in self._bufs) + n <= self.max_bytes:
+                self._bufs.append(b)
+            return b.reshape(height, width)
+
+    def resize(self, max_bytes: int) -> None:
+        with self._lock:
+            self.max_bytes = max_bytes
+            while self._bufs and sum(x.size for x in self._bufs) > max_bytes:
+                self._bufs.pop(0)
+
+
+_MASKS = _MaskPool()
+_GIL = bool(getattr(sys, "_is_gil_enabled", lambda: True)())
+
+
+def set_mask_pool_bytes(n: int) -> None:
+    """Keep at most ``n`` bytes of recycled footprint-mask buffers (default 64 MiB; 0 turns recycling off).
+
+    :func:`footprint_mask` (so every ``valid_mask()``) writes into a buffer whose previous mask was
+    dropped by its caller, instead of fresh memory (its page faults cost more than the mask itself)."""
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        raise ValueError(f"n must be an int >= 0 (bytes), got {n!r}")
+    _MASKS.resize(n)
+
+
 @functools.lru_cache(maxsize=8)
 def _ones(width: int, height: int) -> np.ndarray:
     """A read-only uint8 image of ones, cached per source size (the footprint warp only reads it)."""
@@ -183,11 +239,14 @@ def _ones(width: int, height: int) -> np.ndarray:
     return a
 
 
-def _warped_ones(H: np.ndarray, src_size: tuple[int, int], size: tuple[int, int]) -> np.ndarray:
-    """OpenCV's own footprint: a nearest warp of a ones image, viewed as bool (H', W')."""
-    m = cv2.warpPerspective(_ones(src_size[0], src_size[1]), np.asarray(H, np.float64), size,
+def _warped_ones(H: np.ndarray, src_size: tuple[int, int], size: tuple[int, int],
+                 out: np.ndarray | None = None) -> np.ndarray:
+    """OpenCV's own footprint: a nearest warp of a ones image, viewed as bool (H', W') (into ``out``, a bool
+    (H', W') C-contiguous array, when given)."""
+    dst = None if out is None else out.view(np.uint8)
+    m = cv2.warpPerspective(_ones(src_size[0], src_size[1]), np.asarray(H, np.float64), size, dst,
                             flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    return m.view(bool)  # the warp writes only 0 and 1: a bool view, no copy
+    return m.view(bool) if out is None else out  # the warp writes only 0 and 1: a bool view, no copy
 
 
 def _fma32(a: np.ndarray, x: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -293,13 +352,15 @@ def _spans(start: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return rows, start[rows] + np.arange(len(rows)) - first
 
 
-def _analytic_footprint(H: np.ndarray, src_size: tuple[int, int], size: tuple[int, int]) -> np.ndarray | None:
+def _analytic_footprint(H: np.ndarray, src_size: tuple[int, int], size: tuple[int, int],
+                        out: np.ndarray | None = None) -> np.ndarray | None:
     """OpenCV's nearest footprint (:func:`_warped_ones`) pixel for pixel, built from row intervals.
 
     Per row, the pixels whose exact source point is inside the rectangle shrunk by a bound on OpenCV's
     float32 error are certainly inside, those outside the grown rectangle certainly outside; the few
     in between (about one per edge and row) are decided by :func:`_cv_inside`. None when this does
     not apply (a canvas reaching w <= 0, or too many pixels in between): the caller warps instead.
+    ``out``: a bool (H', W') C-contiguous array to write into (returned), else a fresh one.
     """
     M = cv2.invert(np.asarray(H, np.float64))[1].ravel()
     Wd, Hd = size
@@ -332,6 +393,9 @@ def _analytic_footprint(H: np.ndarray, src_size: tuple[int, int], size: tuple[in
     # the certain spans, one pass: per row False * a_in, True * (b_in - a_in), False * (W - b_in)
     counts = np.stack([a_in, b_in - a_in, Wd - b_in], 1).ravel()
     mask = np.repeat(_pattern(Hd), counts).reshape(Hd, Wd)
+    if out is not None:  # a copy through the (cache-hot, recycled) fresh array: repeat has no out=
+        np.copyto(out, mask)
+        mask = out
     if n_open:
         ry, rx = _spans(a_out, left)
         ry2, rx2 = _spans(b_in, right)
@@ -364,22 +428,30 @@ def _analytic_ok() -> bool:
 
 
 def footprint_mask(H: np.ndarray, H_inv: np.ndarray, src_size: tuple[int, int],
-                   size: tuple[int, int], analytic: bool | None = None) -> np.ndarray:
+                   size: tuple[int, int], analytic: bool | None = None, out: np.ndarray | None = None) -> np.ndarray:
     """Bool (H', W'): destination pixels whose nearest source pixel exists and whose ray is in front.
 
     The mask of a nearest ``cv2.warpPerspective`` of a ones image, pixel for pixel. Where this OpenCV's
     nearest kernel is the one modelled (:func:`_analytic_ok`), it is built from row intervals of the
     warped source rectangle instead of warped (about 4x cheaper at 640x480); ``analytic=False``
-    warps, ``True`` insists on intervals where they apply. Fresh and writeable either way.
+    warps, ``True`` insists on intervals where they apply. Writeable and the caller's own either way
+    (a recycled buffer nobody refers to any more: :func:`set_mask_pool_bytes`), or written into ``out``
+    (a writeable C-contiguous bool (H', W') array), which is returned.
     """
     H = np.asarray(H, np.float64)
+    if out is not None and not (isinstance(out, np.ndarray) and out.dtype == bool and out.shape == (size[1], size[0])
+                                and out.flags.c_contiguous and out.flags.writeable):
+        raise ValueError(f"out must be a writeable C-contiguous bool array of shape {(size[1], size[0])}, got "
+                         f"{getattr(out, 'dtype', type(out).__name__)} {getattr(out, 'shape', '')}")
     m = None
+    if out is None:
+        out = _MASKS.take(size[1], size[0])
     if analytic is None:
         analytic = _analytic_ok()
     if analytic:
-        m = _analytic_footprint(H, src_size, size)
+        m = _analytic_footprint(H, src_size, size, out)
     if m is None:
-        m = _warped_ones(H, src_size, size)
+        m = _warped_ones(H, src_size, size, out)
     behind = behind_mask(H_inv, *size)
     if behind is not None:
         m &= ~behind
