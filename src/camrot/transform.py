@@ -37,7 +37,10 @@ def _points(name: str, X: Any, dim: int, keep_float32: bool = False, finite: boo
     if not isinstance(X, (np.ndarray, list, tuple)):
         raise TypeError(f"{name} must be an array of shape (N, {dim}), got {type(X).__name__}")
     f32 = keep_float32 and isinstance(X, np.ndarray) and X.dtype == np.float32
-    a = _numeric(name, X, np.float32 if f32 else np.float64, f"(N, {dim})")
+    if type(X) is np.ndarray and (f32 or X.dtype == np.float64):  # the common case: no conversion to check
+        a = X
+    else:
+        a = _numeric(name, X, np.float32 if f32 else np.float64, f"(N, {dim})")
     if a.ndim != 2 or a.shape[1] != dim:
         raise ValueError(f"{name} must have shape (N, {dim}), got {a.shape}")
     if finite:
@@ -76,9 +79,19 @@ def _check_fill(fill: Any, a: np.ndarray) -> None:
         raise ValueError(f"fill must be finite for {a.dtype} data, got {fill!r}")
 
 
+def _all_finite(a: np.ndarray) -> bool:
+    """True if every value of the numeric array ``a`` is finite."""
+    if a.dtype.kind != "f":
+        return a.dtype.kind in "biu" or bool(np.isfinite(a).all())
+    # the sum of squares is finite only if every value is (NaN and inf spread through it): one BLAS pass
+    # without a temporary; an overflow of finite values falls back to the elementwise test
+    if a.flags.c_contiguous and np.isfinite(np.vdot(a, a)):
+        return True
+    return bool(np.isfinite(a).all())
+
+
 def _check_finite(name: str, a: np.ndarray) -> None:
-    # one vectorised pass (for float32 ~7x faster than a float64 sum, which also risked overflow)
-    if not np.isfinite(a).all():
+    if not _all_finite(a):
         raise ValueError(f"{name} must be finite")
 
 
@@ -100,7 +113,10 @@ def _keep_padding(new: np.ndarray, old: np.ndarray, mask: np.ndarray | None) -> 
 
 
 def _stack(name: str, X: Any, shape: tuple[int, ...]) -> np.ndarray:
-    a = _numeric(name, X, np.float64, f"(N, {', '.join(map(str, shape))})")
+    if type(X) is np.ndarray and X.dtype == np.float64:  # the common case: no conversion to check
+        a = X
+    else:
+        a = _numeric(name, X, np.float64, f"(N, {', '.join(map(str, shape))})")
     if a.ndim != len(shape) + 1 or a.shape[1:] != shape:
         raise ValueError(f"{name} must have shape (N, {', '.join(map(str, shape))}), got {a.shape}")
     _check_finite(name, a)
@@ -134,10 +150,22 @@ class CameraTransform:
 
     def __init__(self, A: Any, src: Camera, dst: Camera) -> None:
         A = _as_matrix("A", A, (3, 3))
-        if abs(np.linalg.det(A)) < 1e-12:
+        det = np.linalg.det(A)
+        if abs(det) < 1e-12:
             raise ValueError(f"the point transform must be invertible, got {A.tolist()}")
         if not isinstance(src, Camera) or not isinstance(dst, Camera):
             raise TypeError("src and dst must be camrot.Camera instances")
+        self.__dict__["is_mirror"] = bool(det < 0)  # the cached property, from the det just computed
+        self._setup(A, src, dst)
+
+    @classmethod
+    def _of_checked(cls, A: np.ndarray, src: Camera, dst: Camera) -> "CameraTransform":
+        """A transform of an A (float64 (3, 3), finite, invertible) and cameras the caller has checked."""
+        T = cls.__new__(cls)
+        T._setup(A, src, dst)
+        return T
+
+    def _setup(self, A: np.ndarray, src: Camera, dst: Camera) -> None:
         A.setflags(write=False)
         self.A, self.src, self.dst = A, src, dst
         self.H = homography(src.K, A, dst.K, src.K_inv)
@@ -179,7 +207,7 @@ class CameraTransform:
             return False
         return float(np.abs(self.A - np.eye(3)).max()) <= 1e-12
 
-    @property
+    @cached_property
     def is_mirror(self) -> bool:
         """True if the point transform reverses chirality (det < 0)."""
         return bool(np.linalg.det(self.A) < 0)
@@ -372,7 +400,7 @@ class CameraTransform:
         cvb.transform_points(P, self.A, out=out)
         # A is invertible and IEEE arithmetic spreads NaN/inf (0 * inf is NaN) to every output of a
         # point, so a finite result means a finite input; a non-finite one is confirmed on the input
-        if out is not X and not np.isfinite(out).all():
+        if out is not X and not _all_finite(out):
             _check_finite("points", P)
         return out
 
@@ -583,7 +611,10 @@ def _rotation(cam: Camera, yaw: float, pitch: float, roll: float, canvas: Canvas
         A = _as_matrix("R", R, (3, 3))
         if not is_rotation(A):
             raise ValueError("R must be a rotation matrix (orthonormal, det +1); use camrot.linear for other maps")
-    return CameraTransform(A, cam, make_canvas(cam, A, canvas, max_canvas, on_overflow, output_size))
+        if A is R:  # a caller's own float64 array: keep theirs writeable, as CameraTransform does
+            A = A.copy()
+    # A: a finite float64 rotation (det 1) of our own; the destination: make_canvas's Camera
+    return CameraTransform._of_checked(A, cam, make_canvas(cam, A, canvas, max_canvas, on_overflow, output_size))
 
 
 @overload

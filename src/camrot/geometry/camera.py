@@ -58,9 +58,12 @@ def check_intrinsics(K: Any) -> Any:
     xp = namespace(K)
     if xp is np and K.ndim == 2:  # one matrix: the same conditions on Python floats (no array overhead)
         k = np.asarray(K, dtype=np.float64)
-        (k00, k01, k02), (k10, k11, k12), (k20, k21, k22) = k.tolist()
-        finite = math.isfinite(k00 + k01 + k02 + k10 + k11 + k12 + k20 + k21 + k22) and bool(np.isfinite(k).all())
-        ok = finite and k22 != 0 and abs(k00 * k11 * k22) >= 1e-12 * max(1.0, float(np.abs(k).max())) ** 3
+        flat = k.ravel().tolist()
+        (k00, k01, k02, k10, k11, k12, k20, k21, k22) = flat
+        # a NaN or inf entry makes the sum non-finite; a non-finite sum of finite entries (overflow) is rechecked
+        finite = math.isfinite(sum(flat)) or bool(np.isfinite(k).all())
+        big = max(1.0, *map(abs, flat)) if finite else 1.0
+        ok = finite and k22 != 0 and abs(k00 * k11 * k22) >= 1e-12 * big ** 3
         ok = ok and abs(k10 / k22) <= 1e-9 * abs(k11 / k22) and abs(k20 / k22) <= 1e-12 and abs(k21 / k22) <= 1e-12
         if ok and k00 / k22 > 0 and k11 / k22 > 0:
             return np.array([[k00 / k22, k01 / k22, k02 / k22], [0.0, k11 / k22, k12 / k22], [0.0, 0.0, 1.0]])
@@ -183,7 +186,7 @@ class Camera:
         K = validate_K(K)
         K.setflags(write=False)
         w, h = _check_size(width, height)
-        fx, s, cx, fy, cy = K[0, 0], K[0, 1], K[0, 2], K[1, 1], K[1, 2]
+        (fx, s, cx), (_, fy, cy) = K[:2].tolist()  # Python floats: the same IEEE arithmetic, no scalar overhead
         Ki = np.array([[1 / fx, -s / (fx * fy), (s * cy - cx * fy) / (fx * fy)],
                        [0.0, 1 / fy, -cy / fy], [0.0, 0.0, 1.0]])  # closed form, upper-triangular K
         Ki.setflags(write=False)
