@@ -247,7 +247,7 @@ def _like(new: list, old: Sequence[Any]) -> list:
 
 
 def _record(T: RigTransform) -> dict:
-    return {n: dict(applied=not t.is_identity, R=t.R.copy(), H=t.H.copy(), K_src=t.src.K.copy(),
+    return {n: dict(applied=not t.is_identity, R=t.R.copy(), H=None if t.H is None else t.H.copy(), K_src=t.src.K.copy(),
                     K_dst=t.dst.K.copy(), src_shape=(t.src.height, t.src.width),
                     dst_shape=(t.dst.height, t.dst.width)) for n, t in T.transforms.items()}
 

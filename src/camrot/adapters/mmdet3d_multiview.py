@@ -193,10 +193,10 @@ class MultiViewCameraRotation3D(BaseTransform):
         if "pad_shape" in results:
             results["pad_shape"] = (h, w)
         record = dict(transform=_NAME, applied=not T.is_identity, shared=self.policy.shared, cameras={
-            n: dict(applied=not T[n].is_identity, R=T[n].R.copy(), H=T[n].H.copy(), K_src=T[n].src.K.copy(),
-                    K_dst=T[n].dst.K.copy(),
+            n: dict(applied=not t.is_identity, R=t.R.copy(), H=None if t.H is None else t.H.copy(),
+                    K_src=t.src.K.copy(), K_dst=t.dst.K.copy(),
                     max_corner_error=float(out[n]["instances"]["corner_error"].max(initial=0.0))
                     if "instances" in out[n] and "corner_error" in out[n]["instances"] else 0.0)
-            for n in names})
+            for n, t in ((n, T[n]) for n in names)})
         append_record(results, record)
         return results

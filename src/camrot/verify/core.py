@@ -389,7 +389,8 @@ def lost_objects(raw: State, out: State, min_points: int = 5) -> list[dict]:
     inside_r = points_in_cuboids(raw.points, raw.boxes.R, raw.boxes.centre, raw.boxes.size)
     boxed_o: np.ndarray
     if out.boxes is not None and len(out.boxes.centre):
-        boxed_o = points_in_cuboids(out.points, out.boxes.R, out.boxes.centre, out.boxes.size, margin=0.05).any(1)
+        boxed_o = np.asarray(points_in_cuboids(out.points, out.boxes.R, out.boxes.centre, out.boxes.size,
+                                               margin=0.05).any(1))
     else:
         boxed_o = np.zeros(len(out.points), bool)
     pos = {int(t): i for i, t in enumerate(ids_o)}
