@@ -12,8 +12,8 @@ import camrot.backends.opencv as cvb
 from camrot import Camera, rotation
 
 
-def _T(yaw, pitch, roll, size=(320, 200)):
-    cam = Camera([[260.0, 0, 161.0], [0, 262.0, 98.5], [0, 0, 1]], *size)
+def _T(yaw, pitch, roll, size=(640, 480)):  # 307 200 pixels: above the pool's 256 KiB floor
+    cam = Camera([[520.0, 0, 321.0], [0, 524.0, 238.5], [0, 0, 1]], *size)
     return rotation(cam, yaw, pitch, roll)
 
 
@@ -53,7 +53,7 @@ def test_a_recycled_buffer_is_overwritten_completely(first, second):
     m2 = _mask(T2)
     if cvb._GIL and T2.dst_size[0] * T2.dst_size[1] <= inv.size <= 2 * T2.dst_size[0] * T2.dst_size[1]:
         assert _addr(m2) == a
-    np.testing.assert_array_equal(m2, cvb._warped_ones(T2.H, T2.src.size, T2.dst_size) & T2.valid_mask())
+    np.testing.assert_array_equal(m2, cvb._warped_ones(T2.H, T2.src.size, T2.dst_size))  # OpenCV's own, fresh
     np.testing.assert_array_equal(m2, cvb.footprint_mask(T2.H, T2.H_inv, T2.src.size, T2.dst_size, analytic=False))
 
 
@@ -95,4 +95,12 @@ def test_a_dropped_mask_is_recycled():
     del m
     m = _mask(T)
     assert _addr(m) == a
+    np.testing.assert_array_equal(m, cvb.footprint_mask(T.H, T.H_inv, T.src.size, T.dst_size, analytic=False))
+
+
+def test_small_masks_come_from_fresh_memory():
+    T = rotation(Camera([[130.0, 0, 80.0], [0, 131.0, 59.5], [0, 0, 1]], 160, 120), 3.0, 1.0, 2.0)
+    n = len(cvb._MASKS._bufs)
+    m = _mask(T)
+    assert m.flags.owndata and len(cvb._MASKS._bufs) == n
     np.testing.assert_array_equal(m, cvb.footprint_mask(T.H, T.H_inv, T.src.size, T.dst_size, analytic=False))

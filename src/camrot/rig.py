@@ -442,9 +442,11 @@ class RigTransform:
             if not _same_src(T, c.camera):
                 raise ValueError(f"camera {name!r}: key 'K' / 'camera_model' / 'image' do not match the rig "
                                  f"transform's camera ({c.camera} vs {T.src})")
+            # the turned extrinsics of T.dst when the sample's camera is T's (Rig.from_sample reuses it)
+            turned = self.dst[name].extrinsics if c is self.src[name] else None
             out_cams[name] = _apply_camera(name, T, cams[name], c, boxes, lidar_cuboids, objects, box_mode,
                                            error_tol, points if depth_from_points else None, valid_mask, options,
-                                           points if box_points else None)
+                                           points if box_points else None, turned)
         out["cameras"] = out_cams
         out["rig_transform"] = self
         return out
@@ -460,7 +462,8 @@ def _copy(v: Any) -> Any:
 
 def _apply_camera(name: str, T: AnyTransform, d: Mapping[str, Any], c: RigCamera, boxes: Any,
                   lidar_cuboids: Any, objects: Mapping[str, Any], box_mode: BoxMode, error_tol: float, points: Any,
-                  valid_mask: bool, options: Mapping[str, Any], box_points: Any = None) -> dict:
+                  valid_mask: bool, options: Mapping[str, Any], box_points: Any = None,
+                  turned: Mapping[str, np.ndarray] | None = None) -> dict:
     if _is_identity(T):
         out = {k: _copy(v) for k, v in d.items()}
         out["valid_mask"], out["transform"] = T.valid_mask(), T
@@ -486,7 +489,7 @@ def _apply_camera(name: str, T: AnyTransform, d: Mapping[str, Any], c: RigCamera
             if k not in out:
                 out[k] = d[k]
         for k in c.extrinsics:
-            out[k] = turn_extrinsic(k, T.R, c.extrinsics[k])
+            out[k] = turned[k].copy() if turned is not None else turn_extrinsic(k, T.R, c.extrinsics[k])
         if "cam2img" in d:
             K_old = np.asarray(d["cam2img"], dtype=np.float64)
             out["cam2img"] = intrinsics4(T.dst.K)[: K_old.shape[0], : K_old.shape[1]]
@@ -507,7 +510,8 @@ def _apply_camera(name: str, T: AnyTransform, d: Mapping[str, Any], c: RigCamera
     if points is not None:
         if "lidar2cam" not in c.extrinsics:
             raise ValueError(f"camera {name!r}: depth from points needs key 'lidar2cam'")
-        lidar2cam = turn_extrinsic("lidar2cam", T.R, c.extrinsics["lidar2cam"])
+        lidar2cam = turned["lidar2cam"] if turned is not None else turn_extrinsic("lidar2cam", T.R,
+                                                                                   c.extrinsics["lidar2cam"])
         out["lidar_depth"] = (depth_map_from_model(T.dst, lidar2cam, points) if isinstance(T.dst, CameraModel) else
                               depth_map_from_points(projection_matrix(T.dst.K, lidar2cam), points, T.dst.width,
                                                     T.dst.height))
@@ -551,11 +555,14 @@ def _may_see(T: AnyTransform, c: np.ndarray, r: np.ndarray) -> np.ndarray:
     centre's ray is inside its field of view (that part of :data:`MODEL_LABEL_RULE`)."""
     if isinstance(T.dst, CameraModel):
         return T.dst.project(c)[1] if len(c) else np.zeros(0, bool)
-    a = T.dst.rays(T.dst.corners())                           # (4, 3), the canvas corners
-    b = a[[1, 2, 3, 0]]
-    n = a[:, [1, 2, 0]] * b[:, [2, 0, 1]] - a[:, [2, 0, 1]] * b[:, [1, 2, 0]]   # a x b: each side's plane
-    n *= (np.sign(n @ a.sum(0)) / np.sqrt((n * n).sum(1)))[:, None]  # unit, inward (the mean corner ray is inside)
-    d = c @ n.T
+    rays = T.dst.rays(T.dst.corners()).tolist()               # the canvas corners' rays (4 x 3 floats)
+    m = [sum(col) for col in zip(*rays)]                       # the mean corner ray (x 4) is inside
+    n = []
+    for (a0, a1, a2), (b0, b1, b2) in zip(rays, rays[1:] + rays[:1]):
+        x, y, z = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0   # a x b: the side's plane
+        k = math.copysign(1.0 / math.sqrt(x * x + y * y + z * z), x * m[0] + y * m[1] + z * m[2])
+        n.append((x * k, y * k, z * k))                        # unit, inward
+    d = c @ np.array(n).T
     d += r[:, None]
     return (c[:, 2] > 0) & (d >= 0).all(1)
 

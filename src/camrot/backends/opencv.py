@@ -186,6 +186,9 @@ class _MaskPool:
     the caller dropped every mask viewing it), so each caller still gets an array nobody else holds.
     """
 
+    #: masks smaller than this come from fresh memory (their page faults cost little); at most MAX_BUFFERS kept
+    MIN_BYTES, MAX_BUFFERS = 1 << 18, 48
+
     def __init__(self, max_bytes: int = 64 << 20) -> None:
         self.max_bytes = max_bytes
         self._bufs: list[np.ndarray] = []
@@ -194,7 +197,7 @@ class _MaskPool:
     def take(self, height: int, width: int) -> np.ndarray:
         """An uninitialised writeable C-contiguous bool (height, width) array."""
         n = height * width
-        if not _GIL:  # reference counts are not exact without the GIL: fresh memory
+        if not _GIL or n < self.MIN_BYTES:  # (reference counts are not exact without the GIL): fresh memory
             return np.empty((height, width), bool)
         with self._lock:
             bufs, best, best_size = self._bufs, -1, 0
@@ -206,7 +209,7 @@ class _MaskPool:
             if best >= 0:
                 return bufs[best][:n].reshape(height, width)
             b = np.empty(n, bool)
-            if n and sum(x.size for x in self._bufs) + n <= self.max_bytes:
+            if len(bufs) < self.MAX_BUFFERS and sum(x.size for x in bufs) + n <= self.max_bytes:
                 self._bufs.append(b)
             return b.reshape(height, width)
 
@@ -246,6 +249,8 @@ def _warped_ones(H: np.ndarray, src_size: tuple[int, int], size: tuple[int, int]
     dst = None if out is None else out.view(np.uint8)
     m = cv2.warpPerspective(_ones(src_size[0], src_size[1]), np.asarray(H, np.float64), size, dst,
                             flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    if out is not None and m is not dst:  # OpenCV wrote elsewhere (it reallocates a dst it cannot use)
+        np.copyto(out, m.view(bool))
     return m.view(bool) if out is None else out  # the warp writes only 0 and 1: a bool view, no copy
 
 

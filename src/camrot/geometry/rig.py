@@ -69,13 +69,28 @@ def _f64(E: Any) -> Any:
     return np.asarray(E, dtype=np.float64) if namespace(E) is np else E
 
 
+def _rotation4_np(R: Any, E: Any) -> np.ndarray | None:
+    """``rotation4(R)`` for a numpy (3, 3) R beside a numpy E (the per-sample case), without dispatch; else None."""
+    if type(R) is np.ndarray and type(E) is np.ndarray and R.shape == (3, 3):
+        R4 = np.eye(4)
+        R4[:3, :3] = R
+        return R4
+    return None
+
+
 def turn_to_camera(R: Any, E: Any) -> Any:
     """A map into the turned camera's frame: ``R4 @ E`` (E (..., 4, 4), e.g. lidar2cam; numpy or torch)."""
+    R4 = _rotation4_np(R, E)
+    if R4 is not None:
+        return R4 @ E.astype(np.float64, copy=False)
     return rotation4(R) @ _f64(E)
 
 
 def turn_from_camera(R: Any, E: Any) -> Any:
     """A map out of the turned camera's frame: ``E @ R4^T`` (E (..., 4, 4), e.g. cam2ego); R must be a rotation."""
+    R4 = _rotation4_np(R, E)
+    if R4 is not None:
+        return E.astype(np.float64, copy=False) @ R4.T
     return _f64(E) @ mT(rotation4(R))
 
 
