@@ -17,6 +17,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from camrot import Camera
@@ -384,3 +386,36 @@ def test_bad_input_gets_clear_errors(sample, calibs):
         RigCamera("FV", "fisheye")
     with pytest.raises(ValueError, match="'MVR'.*canvas"):
         rig_rotation(rig, {"MVR": (5.0, 0.0, 0.0)}, canvas="crop")  # type: ignore[arg-type]
+
+
+# -- properties ---------------------------------------------------------------------------------------
+
+_angle = st.floats(-25.0, 25.0, allow_nan=False)
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(angles=st.dictionaries(st.sampled_from(sorted(POSES)), st.tuples(_angle, _angle, _angle), min_size=1),
+       canvas=st.sampled_from(["expand", "same"]))
+def test_extrinsic_rules_hold_for_any_turn_of_a_model_rig(calibs, angles, canvas):
+    """Random turns of some fisheyes: each extrinsic follows the one rule of its direction, optical centres
+    and unturned cameras are unchanged, and the inverse turns every extrinsic back (to 1e-12)."""
+    rig = Rig([RigCamera(n, ws.model, {"cam2ego": _rigid(ws.R_vehicle_cam, ws.t_vehicle_cam),
+                                       "ego2cam": np.linalg.inv(_rigid(ws.R_vehicle_cam, ws.t_vehicle_cam))})
+               for n, ws in calibs.items()])
+    T = rig_rotation(rig, angles, canvas=canvas)
+    for c in rig:
+        d, R = T.dst[c.name], T[c.name].R
+        assert isinstance(d.camera, RadialPoly) and d.camera.params == c.camera.params
+        if c.name not in angles:
+            assert d is c
+            continue
+        np.testing.assert_allclose(d.extrinsics["ego2cam"][:3, :3], R @ c.extrinsics["ego2cam"][:3, :3], atol=1e-15)
+        np.testing.assert_allclose(d.extrinsics["cam2ego"][:3, :3], c.extrinsics["cam2ego"][:3, :3] @ R.T, atol=1e-15)
+        assert np.array_equal(d.extrinsics["cam2ego"][:3, 3], c.extrinsics["cam2ego"][:3, 3])
+        np.testing.assert_allclose(d.extrinsics["ego2cam"] @ d.extrinsics["cam2ego"], np.eye(4), atol=1e-14)
+        if canvas == "same":
+            assert d.camera == c.camera
+    back = T.inverse()
+    for c in back.dst:
+        for k, E in c.extrinsics.items():
+            np.testing.assert_allclose(E, rig[c.name].extrinsics[k], atol=1e-12)
