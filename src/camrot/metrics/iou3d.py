@@ -104,14 +104,16 @@ def _fit(corners: Any, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
     if not np.isfinite(c).all():
         bad = np.flatnonzero(~np.isfinite(c).all(axis=(1, 2)))
         raise ValueError(f"{name}: boxes {bad[:10].tolist()} have non-finite corners")
+    N = len(c)
     center = c.mean(axis=1)
+    cT = np.swapaxes(c, 1, 2).reshape(-1, 8)             # (3N, 8): one row per box and coordinate
     # E[:, :, j] = (sum of the corners with sign + on axis j - those with sign -) / 4: one flat product
-    E = (np.swapaxes(c, 1, 2).reshape(-1, 8) @ CORNER_SIGNS).reshape(len(c), 3, 3) / 4.0
-    if len(c) == 0:
+    E = (cT @ CORNER_SIGNS).reshape(N, 3, 3) / 4.0
+    if N == 0:
         return center, E, np.zeros(0), np.zeros(0)
-    half = 0.5 * _corner_offsets(E)                      # (N, 8, 3) fitted corners about the centre
-    d = center[:, None, :] + half - c
-    resid = np.sqrt((d * d).sum(-1).max(axis=1))         # largest corner distance
+    half = 0.5 * (E.reshape(-1, 3) @ _CORNER_SIGNS_T)    # (3N, 8) fitted corners about the centre
+    d = center.reshape(-1, 1) + half - cT
+    resid = np.sqrt((d * d).reshape(N, 3, 8).sum(axis=1).max(axis=1))   # largest corner distance
     lengths = np.linalg.norm(E, axis=1)                  # (N, 3) edge lengths
     scale = lengths.max(axis=1)
     # allow the input's own rounding (e.g. float32 corners far from the origin)
@@ -133,7 +135,7 @@ def _fit(corners: Any, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
     if len(bad):
         raise ValueError(f"{name}: boxes {bad[:10].tolist()} are degenerate (zero volume: smallest thickness "
                          f"{thick[bad[0]]:.3g} for largest edge {scale[bad[0]]:.3g})")
-    radius = np.sqrt((half * half).sum(-1).max(axis=1))
+    radius = np.sqrt((half * half).reshape(N, 3, 8).sum(axis=1).max(axis=1))
     return center, E, vol, radius
 
 

@@ -402,10 +402,10 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
         sel = np.flatnonzero(dcat == ci_)
         sel = sel[np.argsort(-scores[det[sel]], kind="mergesort")]  # sorted once per category
         row: dict[str, float] = {}
+        s_sel, m_sel, i_sel = scores[det[sel]], matched[sel].T, dt_ig[sel].T    # (T, B, n) views
         for b, bname in enumerate(bins):
             n_regular = int((flags[group_cat == ci_, b] == 0).sum())
-            ev = [ImageEval(scores[det[sel]], matched[sel, b].T, dt_ig[sel, b].T,
-                            np.zeros(n_regular, bool))] if present else []
+            ev = [ImageEval(s_sel, m_sel[:, b], i_sel[:, b], np.zeros(n_regular, bool))] if present else []
             prec, _ = accumulate(ev)
             ap = 100.0 * average_precision(prec)
             if len(ap) != len(thr):                      # no detections and no gts at all
