@@ -206,3 +206,15 @@ def test_bad_score_is_named(score, err):
     ok = [dict(p, score=np.float32(p["score"])) for p in preds]        # numpy scalars take the slow path
     same = [dict(p, score=float(np.float32(p["score"]))) for p in preds]
     np.testing.assert_equal(evaluate_omni3d(gt, ok)["per_category"], evaluate_omni3d(gt, same)["per_category"])
+
+
+def test_numpy_array_boxes_equal_lists():
+    # array-valued boxes skip the nested-list fast path; the result must not depend on the container
+    gt, preds = make_case(5, 4, 4, 12, 0)
+    res = evaluate_omni3d(gt, preds)
+    arr = [{k: (np.asarray(v) if isinstance(v, list) else v) for k, v in p.items()} for p in preds]
+    gt_arr = dict(gt, annotations=[{k: (np.asarray(v) if isinstance(v, list) else v) for k, v in a.items()}
+                                   for a in gt["annotations"]])
+    res_arr = evaluate_omni3d(gt_arr, arr)
+    np.testing.assert_equal(res_arr["per_category"], res["per_category"])
+    assert res_arr["matches"] == res["matches"] and res["overall"]["matched_pairs"] > 0

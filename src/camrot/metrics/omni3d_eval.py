@@ -55,7 +55,7 @@ def _first(entries: list[dict[str, Any]], keys: tuple[str, ...]) -> list[Any]:
     """Per entry, the value of the first of ``keys`` that it has (not None), else None."""
     out = [d.get(keys[0]) for d in entries]
     for k in keys[1:]:
-        if None in out:
+        if any(v is None for v in out):
             out = [d.get(k) if v is None else v for v, d in zip(out, entries)]
     return out
 
@@ -154,7 +154,7 @@ def _depths(entries: list[dict[str, Any]], boxes: _Boxes) -> np.ndarray:
 def _entry_categories(entries: list[dict[str, Any]], id2name: dict[Any, str]) -> list[str]:
     """Each entry's category name: ``category_name``, else the GT name of its ``category_id``."""
     cats: list[Any] = [d.get("category_name") for d in entries]
-    if None in cats:
+    if any(n is None for n in cats):
         try:
             cats = [id2name[d.get("category_id")] if n is None else n for n, d in zip(cats, entries)]
         except KeyError:
