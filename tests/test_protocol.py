@@ -150,6 +150,15 @@ def test_then_composes_across_pinhole_and_camera_model_transforms():
         M.then(3)
 
 
+def test_output_same_keeps_a_pinhole_on_the_homography_path():
+    T0 = camrot.rotation(CAM, **ANGLES)
+    T = camrot.rotation(CAM, **ANGLES, output="same")
+    assert type(T) is camrot.CameraTransform and np.array_equal(T.H, T0.H) and T.dst == T0.dst
+    aug = camrot.RandomCameraRotation(yaw=5, seed=0, output="same")
+    assert type(aug.sample_transform(CAM)) is camrot.CameraTransform
+    assert type(aug.sample_transform(KB)) is ModelTransform
+
+
 def test_model_only_options_are_refused_where_meaningless():
     with pytest.raises(ValueError, match="focal"):
         camrot.rotation(CAM, yaw=3, focal=300.0)  # focal belongs to output='pinhole'

@@ -206,7 +206,8 @@ class RandomCameraRotation:
     def build(self, cam: Camera | CameraModel, params: "RandomCameraRotation.Params") -> Any:
         """The deterministic transform for drawn parameters: a CameraTransform for a pinhole Camera (without
         ``output``), a ModelTransform for a camera model."""
-        if not isinstance(cam, Camera) or self.output is not None:
+        out = self.output
+        if not isinstance(cam, Camera) or not (out is None or (isinstance(out, str) and out == "same")):
             return self._build_model(as_model(cam), params)
         size = self.output_size
         if params.fired:

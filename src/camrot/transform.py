@@ -590,7 +590,8 @@ def rotation(cam: Camera | CameraModel, yaw: float = 0.0, pitch: float = 0.0, ro
     rotation and rectification in one warp) or a CameraModel. ``focal`` is refused unless
     ``output='pinhole'``.
     """
-    if output is None and focal is None and isinstance(cam, Camera) and not isinstance(canvas, CameraModel):
+    same_model = output is None or (isinstance(output, str) and output == "same")
+    if same_model and focal is None and isinstance(cam, Camera) and not isinstance(canvas, CameraModel):
         return _rotation(cam, yaw, pitch, roll, canvas, max_canvas, on_overflow, R, output_size)
     _check_camera(cam)
     from .model_transform import _model_rotation  # the ray-map path (it imports this module)
