@@ -15,7 +15,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from .data import ARMS, TASKS
-from .report import plot, readme_paragraph, summary
+from .report import plot, readme_paragraph, summary, update_docs
 from .runner import PLANS, load_jsonl, plan, run_many
 from .train import RunConfig
 
@@ -34,6 +34,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--train-tilt", type=float, default=RunConfig.train_tilt)
     ap.add_argument("--out", type=Path, default=Path("runs/synthetic_3drot"))
     ap.add_argument("--report", type=Path, default=None, help="rebuild tables/plots from this JSONL, train nothing")
+    ap.add_argument("--write-docs", action="store_true",
+                    help="also rewrite the generated parts of docs/experiments.md and README.md (repo root)")
     a = ap.parse_args(argv)
 
     if a.report is not None:
@@ -70,6 +72,8 @@ def main(argv: list[str] | None = None) -> int:
         para = readme_paragraph(runs)
         (a.out / "readme.md").write_text(para + "\n")
         print("\nREADME paragraph:\n\n" + para)
+    if a.write_docs:
+        update_docs(runs, Path("docs/experiments.md"), Path("README.md"))
     for task in TASKS:
         if any(r["config"]["task"] == task for r in runs):
             try:

@@ -11,7 +11,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 
 from .data import ARMS, LABELS
 
@@ -19,6 +18,10 @@ from .data import ARMS, LABELS
 METRICS = {"depth": ("abs_rel", "rmse", "a1"), "box": ("TRANS", "GRAV", "5GRAV")}
 HEADLINE = {"depth": "abs_rel", "box": "TRANS"}
 TRAIN_TILT = 2.0
+#: Student t quantiles t(0.975, df) for df = 1..30 (the 95 % two-sided interval; scipy is not a dependency)
+T975 = (12.706205, 4.302653, 3.182446, 2.776445, 2.570582, 2.446912, 2.364624, 2.306004, 2.262157, 2.228139,
+        2.200985, 2.178813, 2.160369, 2.144787, 2.131450, 2.119905, 2.109816, 2.100922, 2.093024, 2.085963,
+        2.079614, 2.073873, 2.068658, 2.063899, 2.059539, 2.055529, 2.051831, 2.048407, 2.045230, 2.042272)
 
 #: (variant, base): the comparisons of the published table, in order, with what each one tests
 COMPARISONS = (
@@ -75,13 +78,13 @@ def paired_delta(runs: list[dict], task: str, arm: str, base: str, tilt: str, me
     return {s: (a[s] - b[s]) / b[s] for s in sorted(set(a) & set(b))}
 
 
-def paired_ci(deltas: list[float] | np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
-    """(mean, low, high): the Student t-interval of the mean of paired differences (n >= 2)."""
+def paired_ci(deltas: list[float] | np.ndarray) -> tuple[float, float, float]:
+    """(mean, low, high): the 95 % Student t-interval of the mean of paired differences (2 to 31 of them)."""
     d = np.asarray(deltas, dtype=np.float64)
-    if d.ndim != 1 or len(d) < 2:
-        raise ValueError(f"deltas must hold at least 2 paired differences, got {d.shape}")
+    if d.ndim != 1 or not 2 <= len(d) <= len(T975) + 1:
+        raise ValueError(f"deltas must hold 2 to {len(T975) + 1} paired differences, got shape {d.shape}")
     m, se = float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d)))
-    h = float(stats.t.ppf(0.5 + level / 2, len(d) - 1)) * se
+    h = T975[len(d) - 2] * se
     return m, m - h, m + h
 
 
@@ -189,7 +192,8 @@ def plot(runs: list[dict], task: str, path: Path, metric: str | None = None) -> 
         if var == "none":
             continue
         pts = [(x, paired_delta(runs, task, var, "none", f"{x:g}", metric)) for x in xs]
-        pts = [(x, paired_ci(list(d.values()))) for x, d in pts if len(d) >= 2]
+        # one seed: the point alone, no interval
+        pts = [(x, paired_ci(list(d.values())) if len(d) >= 2 else (d[min(d)],) * 3) for x, d in pts if d]
         if pts:
             off = 0.12 * (i - len(_variants(runs)) / 2)
             x = np.array([p[0] for p in pts]) + off
@@ -203,6 +207,7 @@ def plot(runs: list[dict], task: str, path: Path, metric: str | None = None) -> 
         ax.grid(alpha=0.3)
     ax0.set_ylabel(f"{metric} (mean over seeds)")
     ax1.set_ylabel(f"{metric}: paired change vs none (%), 95% CI")
+    ax1.text(0.02, 0.02, "no bar: one seed", transform=ax1.transAxes, fontsize=7, color="0.4")
     ax0.set_title(f"synthetic rooms, {task}: trained at ±{TRAIN_TILT:g}° unless stated", fontsize=9)
     ax1.set_title("per-seed paired change against none (t-interval over seeds)", fontsize=9)
     ax0.legend(fontsize=6.5)
@@ -215,8 +220,10 @@ def plot(runs: list[dict], task: str, path: Path, metric: str | None = None) -> 
 
 def _mean_delta(runs: list[dict], a: str, b: str, t: str) -> str:
     d = paired_delta(runs, "depth", a, b, t, "abs_rel")
-    if len(d) < 2:
-        return "n/a"
+    if not d:
+        return "n/a (not run)"
+    if len(d) == 1:
+        return f"{100 * d[min(d)]:+.1f} % (one seed)"
     m, lo, hi = paired_ci(list(d.values()))
     return f"{100 * m:+.1f} % [{100 * lo:+.1f}, {100 * hi:+.1f}]"
 
@@ -224,7 +231,7 @@ def _mean_delta(runs: list[dict], a: str, b: str, t: str) -> str:
 def readme_paragraph(runs: list[dict]) -> str:
     """The README's experiment paragraph, from the runs."""
     runs = _task(runs, "depth")
-    n = len({r["config"]["seed"] for r in runs if variant(r) == "3drot"})
+    n = len(paired_delta(runs, "depth", "3drot", "none", "10", "abs_rel"))
     c = runs[0]["config"]
     b = {d: (m, ok) for d, _, m, ok in bounds(runs)}
     held = all(ok for _, ok in b.values())
@@ -234,7 +241,7 @@ def readme_paragraph(runs: list[dict]) -> str:
         f"caster (NYU-scaled K), checks that 3DRot of a render *is* the render from the rotated camera (depth "
         f"median error 0.4 %, cuboids exact to 1e-15; 2DRot: 5.8 %), and trains a tiny U-Net for depth "
         f"({c['width']} × {c['height']}, {c['iters']} iterations) at camera tilts of ±2°, testing at ±2°, ±10° "
-        f"and ±15°. Over {n} paired seeds (mean change of abs_rel, 95 % CI), 3DRot (pitch and roll ±8°) changes "
+        f"and ±15°. Over {n} paired seed{'s' if n > 1 else ''} (mean change of abs_rel, 95 % t-interval), 3DRot (pitch and roll ±8°) changes "
         f"abs_rel by {f(runs, '3drot', 'none', '10')} at ±10° against no augmentation, by "
         f"{f(runs, '3drot', '2drot', '10')} against the paper's 2DRot, by "
         f"{f(runs, '3drot', '2drot_shift', '10')} against 2DRot plus the pitch's image shift, and by "
@@ -257,10 +264,24 @@ def summary(runs: list[dict]) -> str:
         if _task(runs, task):
             parts += [f"### {task}", "", table(runs, task), "",
                       "Paired change against the base, mean over seeds with the 95 % t-interval and the number of "
-                      "seeds; **bold**: the interval excludes 0 (decided).", "", ci_table(runs, task), ""]
+                      "seeds; **bold**: the interval excludes 0 (decided).", "", ci_table(runs, task), "",
+                      "Per-seed paired changes (%):", "", delta_table(runs, task), ""]
     if _task(runs, "depth"):
         parts += ["Bounds of the issue (mean paired abs_rel change):", ""]
         parts += [f"- {d}: {100 * m:+.1f} % (bound {100 * bd:+.0f} %): {'holds' if ok else 'DOES NOT HOLD'}"
                   for d, bd, m, ok in bounds(runs)]
         parts += ["", "Environments of the runs:", "", environments(runs), ""]
     return "\n".join(parts)
+
+
+def update_docs(runs: list[dict], doc: Path, readme: Path | None = None) -> None:
+    """Rewrite the generated parts: ``doc`` between ``<!-- results:start -->`` and ``<!-- results:end -->``,
+    and the README's paragraph between ``<!-- experiment:start -->`` and ``<!-- experiment:end -->``."""
+    def put(path: Path, start: str, end: str, text: str) -> None:
+        s = path.read_text()
+        i, j = s.index(start) + len(start), s.index(end)
+        path.write_text(s[:i] + "\n" + text + "\n" + s[j:])
+
+    put(doc, "<!-- results:start -->", "<!-- results:end -->", summary(runs))
+    if readme is not None:
+        put(readme, "<!-- experiment:start -->", "<!-- experiment:end -->", readme_paragraph(runs))

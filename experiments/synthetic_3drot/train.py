@@ -64,6 +64,7 @@ class RunResult:
     losses: list[float]               # mean training loss of each log_every-iteration window
     metrics: dict[str, dict[str, float]] = field(default_factory=dict)   # test tilt -> metric -> value
     train_s: float = 0.0
+    cpu_s: float = 0.0                # process CPU time of the whole run (training, renders, evaluation)
     n_params: int = 0
     env: dict = field(default_factory=dict)
 
@@ -156,6 +157,7 @@ def run(cfg: RunConfig, progress: Callable[[int, float], None] | None = None) ->
     is called every ``cfg.log_every`` iterations."""
     if cfg.task == "box" and cfg.size != (64, 48):
         raise ValueError(f"the box task's network needs width=64, height=48, got {cfg.size}")
+    cpu0 = time.process_time()
     torch.set_num_threads(1)
     torch.use_deterministic_algorithms(True)
     torch.manual_seed(cfg.seed)
@@ -187,4 +189,5 @@ def run(cfg: RunConfig, progress: Callable[[int, float], None] | None = None) ->
                     n_params=sum(p.numel() for p in model.parameters()), env=environment())
     for tilt in cfg.test_tilts:
         res.metrics[f"{tilt:g}"] = evaluate(cfg.task, model, test_set(cfg.n_test, tilt, cfg.task, cfg.size))
+    res.cpu_s = time.process_time() - cpu0
     return res
