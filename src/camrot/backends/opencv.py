@@ -395,12 +395,15 @@ def _analytic_footprint(H: np.ndarray, src_size: tuple[int, int], size: tuple[in
     n_open = int(left.sum() + right.sum())
     if n_open > max(64, Wd * Hd // 20):
         return None
-    # the certain spans, one pass: per row False * a_in, True * (b_in - a_in), False * (W - b_in)
+    # the certain spans: per row False * a_in, True * (b_in - a_in), False * (W - b_in)
     counts = np.stack([a_in, b_in - a_in, Wd - b_in], 1).ravel()
-    mask = np.repeat(_pattern(Hd), counts).reshape(Hd, Wd)
-    if out is not None:  # a copy through the (cache-hot, recycled) fresh array: repeat has no out=
-        np.copyto(out, mask)
-        mask = out
+    if out is None:
+        mask = np.repeat(_pattern(Hd), counts).reshape(Hd, Wd)
+    else:  # repeat has no out=: blocks of rows under 64 KiB, whose temporaries malloc recycles (no page faults)
+        mask, step = out, max(1, 65536 // max(Wd, 1))
+        for r0 in range(0, Hd, step):
+            r1 = min(Hd, r0 + step)
+            mask[r0:r1] = np.repeat(_pattern(r1 - r0), counts[3 * r0:3 * r1]).reshape(r1 - r0, Wd)
     if n_open:
         ry, rx = _spans(a_out, left)
         ry2, rx2 = _spans(b_in, right)
