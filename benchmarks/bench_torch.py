@@ -20,8 +20,10 @@ roll 5, mirror 0.5, p=1 so every sample rotates), canvas 'same'.
   it its rows say so.
 
 Each timed repetition runs the candidates interleaved, so load drift hits them alike. Prints one
-table: ms per batch, each ratio with its goal (CPU, 640x480, B=1 and B=16: camrot / grid_sample
-<= 1.3 and <= 1.15, kornia / camrot >= 3), images/s, then a batch-size and an image-size sweep.
+table, by the wall clock and by this process's CPU time: ms per batch, each ratio with its goal
+(CPU, 640x480: camrot / grid_sample <= 1.3 at B=1 and <= 1.15 at B=16, kornia / camrot >= 3 at
+every batch size), images/s, then a batch-size and an image-size sweep. ``--parts`` adds the B=1
+policy's per-call parts (drawing, building, image, depth, valid mask) by CPU time.
 """
 from __future__ import annotations
 
@@ -48,7 +50,8 @@ except ImportError:  # pragma: no cover
 
 
 N_DRAWS = 4  # distinct transforms every candidate cycles through
-GOALS = {1: (1.3, 3.0), 16: (1.15, 3.0)}  # B -> (camrot / grid_sample <=, kornia / camrot >=) at 640x480 on CPU
+GOALS = {1: 1.3, 16: 1.15}  # B -> camrot / grid_sample <= this, at 640x480 on CPU (wall and CPU time)
+KORNIA_GOAL = 3.0  # kornia / camrot >= this at every batch size, at 640x480 on CPU
 
 
 def _sync(device: torch.device) -> None:
@@ -161,8 +164,9 @@ def bench(B: int, device: torch.device, reps: int, compile_: bool = False,
     return res
 
 
-def _goal(r: dict, device: torch.device) -> tuple[float, float] | None:
-    return GOALS.get(r["B"]) if device.type == "cpu" and tuple(r["size"]) == (640, 480) else None
+def _goal(r: dict, device: torch.device) -> tuple[float | None, float] | None:
+    """(camrot / grid_sample goal or None, kornia / camrot goal) of a result, None off the goal's setting."""
+    return (GOALS.get(r["B"]), KORNIA_GOAL) if device.type == "cpu" and tuple(r["size"]) == (640, 480) else None
 
 
 def row(r: dict, device: torch.device, clock: str = "wall") -> str:
@@ -171,7 +175,7 @@ def row(r: dict, device: torch.device, clock: str = "wall") -> str:
     g = _goal(r, device)
     pre, ms = ("", r["ms"]) if clock == "wall" else ("cpu_", r["cpu_ms"])
     ratio = r[pre + "camrot_vs_grid_sample"]
-    goal1 = f"<= {g[0]:.2f} {'ok' if ratio <= g[0] else 'MISSED'}" if g else "-"
+    goal1 = f"<= {g[0]:.2f} {'ok' if ratio <= g[0] else 'MISSED'}" if g and g[0] is not None else "-"
     if "kornia_vs_camrot_speedup" in r:
         k = r[pre + "kornia_vs_camrot_speedup"]
         kornia_ms, kcol = f"{ms['kornia']:9.2f}", f"{k:6.2f}x"
@@ -191,6 +195,32 @@ HEADER = (f"{'clock':5s}{'B':>4s} {'size':11s}{'camrot':>9s} {'grid_smp':>9s} {'
           f"{'camrot/grid_sample':<21s}{'kornia/camrot':<23s}{'img/s':>8s}   {'camrot_grid/grid_sample'}\n" + "-" * 130)
 
 
+def parts(reps: int, size: tuple[int, int] = (640, 480)) -> dict:
+    """CPU time (ms, medians of ``reps`` interleaved rounds) of the B=1 policy's parts, the fixed cost
+    apart: drawing, building the transform, the image, the depth (nearest + z' = z / w), the valid
+    mask, the whole forward, and the two bare grid_sample calls."""
+    w, h = size
+    batch = make_batch(1, torch.device("cpu"), h, w)
+    aug = ct.RandomCameraRotation(yaw=10, pitch=5, roll=5, p=1.0, mirror=0.5, canvas="same", seed=0)
+    gen = torch.Generator().manual_seed(0)
+    K, img, depth = batch["K"], batch["image"], batch["depth"]
+    prm = aug.sample_params(1, "cpu", K.dtype, gen)
+    T0 = aug.build(K, (w, h), prm)
+    grid = T0.grid().clone()
+    fns = {"draw": lambda: aug.sample_params(1, "cpu", K.dtype, gen),
+           "build": lambda: aug.build(K, (w, h), prm),
+           "image": lambda: aug.build(K, (w, h), prm).warp_image(img),
+           "depth": lambda: aug.build(K, (w, h), prm).warp_depth(depth),
+           "mask": lambda: aug.build(K, (w, h), prm).valid_mask(),
+           "forward": lambda: aug(batch, generator=gen),
+           "grid_sample x2": lambda: (F.grid_sample(img, grid, align_corners=False),
+                                      F.grid_sample(depth, grid, mode="nearest", align_corners=False))}
+    _, cpu = interleaved(fns, reps, torch.device("cpu"))
+    for k in ("image", "depth", "mask"):  # each of these timed its own build
+        cpu[k] -= cpu["build"]
+    return cpu
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", default="cpu")
@@ -200,6 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=1, help="torch threads (CPU)")
     ap.add_argument("--reps", type=int, default=15)
     ap.add_argument("--compile", action="store_true", help="also time torch.compile of the full policy")
+    ap.add_argument("--parts", action="store_true", help="also print the B=1 policy's per-call parts (CPU time)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     device = torch.device(a.device)
@@ -226,6 +257,11 @@ def main(argv: list[str] | None = None) -> int:
         print(row(r, device), flush=True)
         if device.type == "cpu":
             print(row(r, device, "cpu"), flush=True)
+    if a.parts and device.type == "cpu":
+        p = parts(max(a.reps, 40))
+        print("B=1 640x480 parts, CPU ms (image / depth / mask: minus their build): "
+              + ", ".join(f"{k} {v:.3f}" for k, v in p.items()), flush=True)
+        results.append({"parts_cpu_ms": p})
     if a.json:
         with open(a.json, "w") as f:
             json.dump(results, f, indent=1)

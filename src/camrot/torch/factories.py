@@ -47,6 +47,18 @@ def _per_sample(name: str, x: Any, B: int, dtype: torch.dtype, device: torch.dev
     return t
 
 
+def _checked_K(K: Any, host: bool) -> Any:
+    """:func:`~camrot.geometry.camera.check_intrinsics` of (B, 3, 3) K. One host matrix takes the core's
+    single-matrix path (Python floats: less fixed cost), rounded to K's dtype: the same bits, since a float64
+    quotient rounded to float32 is the float32 quotient; a bad K is refused by the batched check (its message)."""
+    if host and K.shape[0] == 1:
+        try:
+            return check_intrinsics(K[0]).astype(K.dtype, copy=False)[None]
+        except ValueError:
+            pass
+    return check_intrinsics(K)
+
+
 def _check_real(name: str, x: Any) -> None:
     """Refuse angles that are not real numbers or real (B,) arrays / tensors (strings, complex, bools, None)."""
     if isinstance(x, torch.Tensor):
@@ -279,7 +291,7 @@ def rotation(K: Any, image_size: Sequence[int] | None = None, yaw: Any = 0.0, pi
     host = on_host(K, *(v for v in (yaw, pitch, roll, R) if isinstance(v, torch.Tensor)))
     xp = np if host else torch
     Kx: Any = K.detach().numpy().astype(_NP[dt]) if host else K.to(dt)  # numpy on the host, else a tensor
-    Kx = check_intrinsics(Kx) if validate else Kx / Kx[:, 2:3, 2:3]
+    Kx = _checked_K(Kx, host) if validate else Kx / Kx[:, 2:3, 2:3]
     if R is None:
         angles = [_per_sample(n, v, B, dt, dev, host) for n, v in (("yaw", yaw), ("pitch", pitch), ("roll", roll))]
         for n, a in zip(("yaw", "pitch", "roll"), angles):
@@ -306,9 +318,12 @@ def rotation(K: Any, image_size: Sequence[int] | None = None, yaw: Any = 0.0, pi
     if out_size is not None and out_size != dst:
         K_rot, dst = fit_intrinsics(K_rot, dst, out_size), out_size
     m = _per_sample("mirror", mirror, B, torch.bool, dev, host)
-    M = like(mirror_matrix("horizontal"), A)
-    A = xp.where(m[:, None, None], M @ A, A)
-    K_dst = xp.where(m[:, None, None], mirrored_intrinsics(K_rot, dst[0], dst[1], "horizontal"), K_rot)
+    if host and not m.any():  # no mirror in the batch: where() would return A and K_rot as they are
+        K_dst = K_rot
+    else:
+        M = like(mirror_matrix("horizontal"), A)
+        A = xp.where(m[:, None, None], M @ A, A)
+        K_dst = xp.where(m[:, None, None], mirrored_intrinsics(K_rot, dst[0], dst[1], "horizontal"), K_rot)
     if host:
         A, Kx, K_dst = (torch.from_numpy(np.ascontiguousarray(a, dtype=_NP[dt])) for a in (A, Kx, K_dst))
     return BatchedCameraTransform(A, Kx, K_dst, src, dst, sampling)

@@ -160,7 +160,7 @@ class RandomCameraRotation(nn.Module):
             return self._forward_models(batch, models, generator)
         K = batch["K"]
         T = self.sample_transform(K.to(img.device), (img.shape[-1], img.shape[-2]), generator)
-        self.last_transform = T
+        self.__dict__["last_transform"] = T  # a plain attribute: skips nn.Module.__setattr__'s lookups
         with T.reusing_buffers():  # big CPU buffers reused across calls, never handed out
             return self.apply(T, batch), T
 
@@ -177,7 +177,7 @@ class RandomCameraRotation(nn.Module):
         K = batch.get("K")  # draws in K's dtype, as sample_transform; else in the models' float64
         dt = K.dtype if isinstance(K, torch.Tensor) and K.dtype in (torch.float32, torch.float64) else torch.float64
         T = self.build_models(ms, self.sample_params(len(ms), img.device, dt, generator), img.device)
-        self.last_transform = T
+        self.__dict__["last_transform"] = T  # a plain attribute: skips nn.Module.__setattr__'s lookups
         rest = {k: v for k, v in batch.items() if k != "camera_model"}
         if isinstance(T, BatchedCameraTransform):
             with T.reusing_buffers():

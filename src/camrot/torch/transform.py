@@ -38,6 +38,8 @@ Chirality = Literal["safe", "naive"]
 
 def size_wh(name: str, s: Any) -> tuple[int, int]:
     """A positive (width, height) pair of ints."""
+    if type(s) is tuple and len(s) == 2 and type(s[0]) is int and type(s[1]) is int and s[0] > 0 and s[1] > 0:
+        return s  # the common case, without the Sequence ABC check below (per-call fixed cost)
     if isinstance(s, (str, bytes)) or not isinstance(s, (Sequence, np.ndarray, torch.Size)) or len(s) != 2 or any(
             isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) for v in s):
         raise TypeError(f"{name} must be (width, height) ints, got {s!r}")
@@ -59,8 +61,19 @@ def geometry_dtype(t: torch.Tensor) -> torch.dtype:
 def _exact_flips(H: np.ndarray, width: int, height: int) -> list[tuple[int, tuple[int, ...]]]:
     """Samples whose H (B, 3, 3) is an exact pixel identity or flip of the canvas onto itself
     (:func:`camrot.geometry.homography.exact_flip`): (b, torch flip dims of a (C, H, W) map)."""
-    flips = [exact_flip(Hb, width, height) for Hb in H]
+    flips = [exact_flip(Hb, width, height) if _may_be_flip(Hb) else None for Hb in H]
     return [(b, tuple(ax - 2 for ax in f)) for b, f in enumerate(flips) if f is not None]
+
+
+def _may_be_flip(H: np.ndarray) -> bool:
+    """A necessary condition of :func:`~camrot.geometry.homography.exact_flip` in Python floats (a rotated
+    sample fails it at once): every identity / flip has zero off-diagonal linear entries and |diagonal| 1."""
+    (h00, h01, _), (h10, h11, _), (h20, h21, h22) = H.tolist()
+    if not h22:
+        return True  # exact_flip decides (and refuses) such an H
+    tol = 1e-6 * abs(h22)  # looser than exact_flip's (1e-12 / 1e-9 of the normalised H): never a false negative
+    return (abs(h01) <= tol and abs(h10) <= tol and abs(h20) <= tol and abs(h21) <= tol
+            and abs(abs(h00) - abs(h22)) <= tol and abs(abs(h11) - abs(h22)) <= tol)
 
 
 def resample_range_bchw(x: torch.Tensor, u: torch.Tensor, v: torch.Tensor, near: torch.Tensor,
@@ -114,7 +127,9 @@ class BatchedCameraTransform:
         self._host: tuple[np.ndarray, np.ndarray] | None = None  # (H, H_inv) float64 on the host, CPU only
         if on_host(self.R, self.K_src, self.K_dst):  # same core formulas on numpy: LAPACK per 3x3 is slow in torch
             Rn, Ks, Kd = (t.detach().numpy() for t in (self.R, self.K_src, self.K_dst))
-            Ri, Ksi, Kdi = np.split(np.linalg.inv(np.concatenate([Rn, Ks, Kd])), 3)  # one LAPACK call
+            inv = np.linalg.inv(np.concatenate([Rn, Ks, Kd]))  # one LAPACK call
+            B = len(Rn)
+            Ri, Ksi, Kdi = inv[:B], inv[B:2 * B], inv[2 * B:]
             H, H_inv = homography(Ks, Rn, Kd, Ksi), homography(Kd, Ri, Ks, Kdi)
             self.H, self.H_inv = torch.from_numpy(H), torch.from_numpy(H_inv)
             self.is_mirror = torch.from_numpy(np.linalg.det(Rn) < 0)
