@@ -71,7 +71,10 @@ class _Run:
 
     def interrupt(self) -> tuple[int, str]:
         """Ctrl-C to the process group; (exit code, stderr)."""
-        os.killpg(self.proc.pid, signal.SIGINT)
+        try:
+            os.killpg(self.proc.pid, signal.SIGINT)
+        except ProcessLookupError:   # it exited before the Ctrl-C: its exit code and stderr say why
+            pass
         try:
             self.proc.wait(timeout=HANG)
         except subprocess.TimeoutExpired:
