@@ -136,11 +136,14 @@ def accumulate(evals: Sequence[ImageEval], recall_thresholds: np.ndarray = RECAL
     if T == 0 or npig == 0:
         return np.full((max(T, 1), R), np.nan), np.full(max(T, 1), np.nan)
     scores = np.concatenate([e.scores for e in evals])
-    inds = np.argsort(-scores, kind="mergesort")
-    dtm = np.concatenate([e.dt_matched for e in evals], axis=1)[:, inds]
-    dti = np.concatenate([e.dt_ignore for e in evals], axis=1)[:, inds]
-    tps = np.cumsum(dtm & ~dti, axis=1).astype(np.float64)
-    fps = np.cumsum(~dtm & ~dti, axis=1).astype(np.float64)
+    dtm = np.concatenate([e.dt_matched for e in evals], axis=1)
+    dti = np.concatenate([e.dt_ignore for e in evals], axis=1)
+    if not (scores[1:] <= scores[:-1]).all():          # not yet in score order (stable: ties keep their order)
+        inds = np.argsort(-scores, kind="mergesort")
+        dtm, dti = dtm[:, inds], dti[:, inds]
+    # counts as float64 directly: exact (integers far below 2**53)
+    tps = np.cumsum(dtm & ~dti, axis=1, dtype=np.float64)
+    fps = np.cumsum(~dtm & ~dti, axis=1, dtype=np.float64)
     precision = np.zeros((T, R))
     recall = np.zeros(T)
     for t in range(T):
