@@ -399,11 +399,14 @@ def _analytic_footprint(H: np.ndarray, src_size: tuple[int, int], size: tuple[in
     counts = np.stack([a_in, b_in - a_in, Wd - b_in], 1).ravel()
     if out is None:
         mask = np.repeat(_pattern(Hd), counts).reshape(Hd, Wd)
-    else:  # repeat has no out=: blocks of rows under 64 KiB, whose temporaries malloc recycles (no page faults)
-        mask, step = out, max(1, 65536 // max(Wd, 1))
+    else:  # repeat has no out=: blocks of rows under 120 KiB (below malloc's smallest mmap threshold, so their
+        # temporaries are recycled without page faults)
+        mask, step = out, max(1, 120 * 1024 // max(Wd, 1))
+        pat = _pattern(step)
         for r0 in range(0, Hd, step):
             r1 = min(Hd, r0 + step)
-            mask[r0:r1] = np.repeat(_pattern(r1 - r0), counts[3 * r0:3 * r1]).reshape(r1 - r0, Wd)
+            p = pat if r1 - r0 == step else _pattern(r1 - r0)
+            mask[r0:r1] = p.repeat(counts[3 * r0:3 * r1]).reshape(r1 - r0, Wd)
     if n_open:
         ry, rx = _spans(a_out, left)
         ry2, rx2 = _spans(b_in, right)
