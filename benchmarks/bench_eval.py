@@ -6,9 +6,11 @@ detections are jittered copies of a GT box (so pairs overlap and match), the res
 Ids, categories and scores are drawn once from a fixed seed, so runs are comparable.
 
 Run:
-python benchmarks/bench_eval.py [--images 5000 50000] [--repeats 1] [--profile]
+python benchmarks/bench_eval.py [--images 5000 50000] [--repeats 1] [--profile] [--against DIR]
 
 ``--profile`` prints the top of a cProfile of one 5k run (stage timings to find what to cut).
+``--against DIR`` times another checkout's ``DIR/src`` on the same data, A-B-B-A interleaved, each run in
+its own process, and prints the same-run ratio (on a loaded machine the ratio is the figure to read).
 """
 from __future__ import annotations
 
@@ -18,14 +20,19 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import argparse
+import json
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
-from camrot.metrics.omni3d_eval import evaluate_omni3d
+_SRC = Path(__file__).resolve().parents[1] / "src"
+if "--src" in sys.argv:                          # time another checkout's camrot (see --against)
+    _SRC = Path(sys.argv[sys.argv.index("--src") + 1]).resolve()
+sys.path.insert(0, str(_SRC))
+from camrot.metrics.omni3d_eval import evaluate_omni3d  # noqa: E402
 
 GOAL_S_PER_5K = 10.0
 CATS = ["car", "chair", "table", "pedestrian", "lamp"]
@@ -68,14 +75,54 @@ def synthetic(n_images: int, n_gt: int = 6, n_det: int = 100, seed: int = 0) -> 
     return gt, preds
 
 
+def _timed(n: int) -> dict:
+    gt, preds = synthetic(n)
+    w, c = time.perf_counter(), time.process_time()
+    r = evaluate_omni3d(gt, preds)
+    return {"wall": time.perf_counter() - w, "cpu": time.process_time() - c, "AP3D": r["overall"]["AP3D"]}
+
+
+def _against(ref: Path, images: list[int], repeats: int) -> None:
+    """A-B-B-A: ``ref``'s camrot (A) and this checkout's (B), one process per run."""
+    def run(src: Path, n: int) -> dict:
+        out = subprocess.run([sys.executable, __file__, "--src", str(src), "--one", str(n)], check=True,
+                             capture_output=True, text=True).stdout
+        return json.loads(out.strip().splitlines()[-1])
+    here = Path(__file__).resolve().parents[1] / "src"
+    print(f"{'images':>7} {'ref CPU/5k':>10} {'this CPU/5k':>11} {'ratio':>6} {'ref wall/5k':>11} {'this wall/5k':>12} {'goal':>6}")
+    for n in images:
+        a: list[dict] = []
+        b: list[dict] = []
+        for _ in range(repeats):
+            a.append(run(ref / "src", n))
+            b.append(run(here, n))
+            b.append(run(here, n))
+            a.append(run(ref / "src", n))
+        k = 5000 / n
+        ca, cb = (float(np.median([r["cpu"] for r in x])) * k for x in (a, b))
+        wa, wb = (float(np.median([r["wall"] for r in x])) * k for x in (a, b))
+        same = all(r["AP3D"] == a[0]["AP3D"] for r in a + b)
+        print(f"{n:7d} {ca:10.2f} {cb:11.2f} {cb / ca:6.2f} {wa:11.2f} {wb:12.2f} {'<' + str(GOAL_S_PER_5K):>6} "
+              f"{'ok' if cb < GOAL_S_PER_5K else 'MISSED'} (CPU){'' if same else '   AP3D DIFFERS'}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--images", type=int, nargs="+", default=[5000, 50000])
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--against", type=Path, help="another checkout's root, timed on the same data, interleaved")
+    ap.add_argument("--src", type=Path, help=argparse.SUPPRESS)
+    ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.one is not None:                     # one timed run, as JSON (for --against)
+        print(json.dumps(_timed(args.one)))
+        return
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"{os.cpu_count()} CPUs, load average {load:.1f}, OMP_NUM_THREADS={os.environ['OMP_NUM_THREADS']}")
+    if args.against is not None:
+        _against(args.against, args.images, args.repeats)
+        return
     if args.profile:
         import cProfile
         import pstats
