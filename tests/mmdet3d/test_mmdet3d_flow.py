@@ -40,3 +40,21 @@ def test_unknown_coord_and_op_are_named():
         flow_matrix({}, "BEV")
     with pytest.raises(ValueError, match="'X'"):
         flow_matrix(dict(transformation_3d_flow=["X"]))
+
+
+@pytest.mark.parametrize("points_type", ["LiDARPoints", "DepthPoints"])
+@pytest.mark.parametrize("flip", ["horizontal", "vertical"])
+def test_verify_undoes_mmdet3d_flips_of_each_point_type(points_type, flip):
+    """camrot verify's reference-frame points: a points object that mmdet3d itself flipped comes back
+    to the loaded points, on the flipped axes of its own type."""
+    import mmdet3d.structures.points as mp
+
+    from camrot.verify.layouts import state_mmdet3d
+
+    X = np.random.default_rng(1).normal(size=(30, 4)).astype(np.float32) * 10
+    pts = getattr(mp, points_type)(torch.as_tensor(X.copy()), points_dim=4)
+    pts.flip(flip)
+    h = flip == "horizontal"
+    results = dict(img=np.zeros((8, 8, 3), np.uint8), lidar2img=np.eye(4), points=pts,
+                   transformation_3d_flow=["HF" if h else "VF"], pcd_horizontal_flip=h, pcd_vertical_flip=not h)
+    np.testing.assert_allclose(state_mmdet3d(results).points, X[:, :3], atol=1e-6)
