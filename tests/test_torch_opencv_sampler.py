@@ -107,3 +107,22 @@ def test_bad_sampling_is_refused(nyu):
     aug = ct.RandomCameraRotation(yaw=5, canvas="same", seed=0, sampling="grid_sample")
     out, T = aug({"image": torch.zeros(1, 3, 480, 640), "K": K.float()})
     assert T.sampling == "grid_sample" and T.inverse().sampling == "grid_sample"
+
+
+@pytest.mark.parametrize("dtype,interpolation,C", [(torch.float32, "bilinear", 3), (torch.float32, "bilinear", 2),
+                                                   (torch.float32, "bilinear", 6), (torch.float64, "bicubic", 3),
+                                                   (torch.uint16, "bilinear", 2), (torch.uint8, "bilinear", 2),
+                                                   (torch.uint8, "bicubic", 4), (torch.float32, "bilinear", 1)])
+def test_channel_groups_are_the_core_warp_bit_for_bit(dtype, interpolation, C):
+    """Multi-channel bilinear / bicubic warps group channels as the core does (interleaved, <= 4 per OpenCV
+    call): OpenCV's multi-channel kernels round differently from one channel at a time (float32 bilinear by 1 ulp)."""
+    g = torch.Generator().manual_seed(C)
+    K = torch.tensor([[[90.0, 0, 63.5], [0, 92.0, 47.5], [0, 0, 1]]], dtype=torch.float64).expand(2, 3, 3)
+    T = ct.rotation(K, (128, 96), yaw=torch.tensor([7.0, -11.0], dtype=torch.float64), pitch=4.0, roll=3.0)
+    x = torch.rand((2, C, 96, 128), generator=g, dtype=torch.float64) * 1000
+    x = x.to(dtype) if dtype.is_floating_point else x.to(torch.int32).to(dtype)
+    out = T.warp_image(x, interpolation, fill=3.0)
+    for b in range(2):
+        ref = T[b].warp_image(np.ascontiguousarray(x[b].permute(1, 2, 0).numpy()), interpolation, fill=3.0)
+        got = out[b].permute(1, 2, 0).numpy()
+        np.testing.assert_array_equal(got, ref.reshape(got.shape))

@@ -379,13 +379,22 @@ class OpenCVSampler:
 
         from ..backends.opencv import warp
         C = x.shape[1]
+        # bilinear / bicubic: the core's channel groups (interleaved, up to 4 channels per cv2 call), whose
+        # kernels round differently from single-channel calls (1 ulp in float32); uint8 with 3 or 4 channels
+        # gives the same bits per channel (tests/test_torch_opencv_sampler.py) and is faster so
+        step = 1 if not direct or flag == cv2.INTER_NEAREST or (x.dtype == torch.uint8 and C in (3, 4)) else 4
         for b, behind in enumerate(self._behind_masks()):
             if b in self.exact:
                 dims = self.exact[b]
                 out[b] = x[b].flip(dims) if dims else x[b]
                 continue
-            for c in range(C):
-                if direct:  # cv2 writes into the output's channel plane (no copy)
+            for c in range(0, C, step):
+                n = min(step, C - c)
+                if n > 1:  # the core's call on an interleaved (H, W, n) copy, copied back into the planes
+                    r = cv2.warpPerspective(cv2.merge([xn[b, i] for i in range(c, c + n)]), self.H[b], self.dst_size,
+                                            flags=flag, borderMode=cv2.BORDER_CONSTANT, borderValue=border)
+                    out[b, c:c + n].copy_(torch.from_numpy(r).permute(2, 0, 1))
+                elif direct:  # cv2 writes into the output's channel plane (no copy)
                     cv2.warpPerspective(xn[b, c], self.H[b], self.dst_size, dst=on[b, c], flags=flag,
                                         borderMode=cv2.BORDER_CONSTANT, borderValue=border)
                 else:  # other dtypes (nearest): the core's index warp
