@@ -109,8 +109,10 @@ def table(runs: list[dict], task: str) -> str:
 
 
 def _cell(d: dict[int, float]) -> str:
-    if len(d) < 2:
+    if not d:
         return "—"
+    if len(d) == 1:
+        return f"{100 * d[min(d)]:+.1f} (1)"
     m, lo, hi = paired_ci(list(d.values()))
     decided = "**" if lo > 0 or hi < 0 else ""
     return f"{decided}{100 * m:+.1f}{decided} [{100 * lo:+.1f}, {100 * hi:+.1f}] ({len(d)})"
@@ -118,7 +120,7 @@ def _cell(d: dict[int, float]) -> str:
 
 def ci_table(runs: list[dict], task: str = "depth", metric: str | None = None) -> str:
     """Markdown: each comparison's mean paired change (%) with its 95 % t-interval and the number of
-    seeds; bold where the interval excludes 0 (decided)."""
+    seeds; bold where the interval excludes 0 (decided); one seed: its change, no interval."""
     metric = metric or HEADLINE[task]
     runs = _task(runs, task)
     tilts, present = _tilts(runs), set(_variants(runs))
@@ -170,6 +172,19 @@ def environments(runs: list[dict]) -> str:
         seen[k] = seen.get(k, 0) + 1
     lines = ["| " + " | ".join(keys) + " | runs |", "|" + "---|" * (len(keys) + 1)]
     lines += ["| " + " | ".join(str(x) for x in k) + f" | {n} |" for k, n in seen.items()]
+    return "\n".join(lines)
+
+
+def runtime_table(runs: list[dict]) -> str:
+    """Markdown: per variant, the runs, mean process CPU seconds (where recorded) and the wall-clock
+    training seconds (min to max; they depend on the machine's load)."""
+    lines = ["| arm | runs | CPU s per run (mean, runs recording it) | training wall s (min–max) |", "|---|---|---|---|"]
+    for var in _variants(runs):
+        rs = [r for r in runs if variant(r) == var]
+        cpu = [r["cpu_s"] for r in rs if r.get("cpu_s")]
+        wall = [r["train_s"] for r in rs]
+        c = f"{np.mean(cpu):.0f} ({len(cpu)})" if cpu else "—"
+        lines.append(f"| {label(var)} | {len(rs)} | {c} | {min(wall):.0f}–{max(wall):.0f} |")
     return "\n".join(lines)
 
 
@@ -233,27 +248,29 @@ def readme_paragraph(runs: list[dict]) -> str:
     runs = _task(runs, "depth")
     n = len(paired_delta(runs, "depth", "3drot", "none", "10", "abs_rel"))
     c = runs[0]["config"]
-    b = {d: (m, ok) for d, _, m, ok in bounds(runs)}
-    held = all(ok for _, ok in b.values())
+    held = all(ok for *_, ok in bounds(runs))
     f = _mean_delta
     return (
         f"`python -m experiments.synthetic_3drot --plan table` renders indoor rooms with an exact numpy ray "
         f"caster (NYU-scaled K), checks that 3DRot of a render *is* the render from the rotated camera (depth "
         f"median error 0.4 %, cuboids exact to 1e-15; 2DRot: 5.8 %), and trains a tiny U-Net for depth "
-        f"({c['width']} × {c['height']}, {c['iters']} iterations) at camera tilts of ±2°, testing at ±2°, ±10° "
-        f"and ±15°. Over {n} paired seed{'s' if n > 1 else ''} (mean change of abs_rel, 95 % t-interval), 3DRot (pitch and roll ±8°) changes "
-        f"abs_rel by {f(runs, '3drot', 'none', '10')} at ±10° against no augmentation, by "
-        f"{f(runs, '3drot', '2drot', '10')} against the paper's 2DRot, by "
-        f"{f(runs, '3drot', '2drot_shift', '10')} against 2DRot plus the pitch's image shift, and by "
-        f"{f(runs, '3drot', '3drot_approx', '10')} against the same warps without the depth-value update; "
-        f"at the training poses it changes it by {f(runs, '3drot', 'none', '2')}. "
+        f"({c['width']} × {c['height']} images, {c['iters']} iterations of {c['batch']}) at camera tilts of ±2°, "
+        f"testing at ±2°, ±10° and ±15°. Paired over {n} seed{'s' if n > 1 else ''} (mean change of abs_rel; "
+        f"95 % t-interval where there are two or more), at ±10° 3DRot (pitch and roll ±8°) changes abs_rel by "
+        f"{f(runs, '3drot', 'none', '10')} against no augmentation, by {f(runs, '3drot', '2drot', '10')} "
+        f"against the paper's 2DRot, by {f(runs, '3drot', '2drot_shift', '10')} against 2DRot plus the pitch's "
+        f"image shift and by {f(runs, '3drot', '3drot_approx', '10')} against the same warps without the "
+        f"depth-value update, while training on true renders at 3DRot's poses (the oracle) changes it by "
+        f"{f(runs, 'oracle', 'none', '10')}; at the training poses 3DRot changes it by "
+        f"{f(runs, '3drot', 'none', '2')}. "
         + ("The issue's bounds (≤ −10 % vs none, ≤ −7 % vs 2DRot at ±10°, ≤ +5 % at ±2°) hold. " if held else
-           "Not all of the issue's bounds (≤ −10 % vs none, ≤ −7 % vs 2DRot at ±10°, ≤ +5 % at ±2°) hold: "
-           "see docs/experiments.md. ")
-        + f"Where training and test share one pose distribution (±8°), 3DRot changes abs_rel by "
-        f"{f(runs, '3drot@8', 'none@8', '8')}. A tiny model on clean synthetic rooms: it shows the mechanism, "
-        f"not the size of the gain on real data. Set-up, every arm (oracle, 2DRot + shift, 3DRot-approx, mirror, "
-        f"wide-train), confidence intervals and what the experiment does not show: "
+           "The issue's bounds (≤ −10 % vs none, ≤ −7 % vs 2DRot at ±10°, ≤ +5 % at ±2°) do not hold at this "
+           "size. ")
+        + f"Where training and test share one pose distribution (±8°), 3DRot changes abs_rel at ±8° by "
+        f"{f(runs, '3drot@8', 'none@8', '8')}. Round one (64 × 48, 1000 iterations of 32, three seeds, "
+        f"±10° on three axes) measured −10.7 % against none and −7.0 % against 2DRot at ±10°, +6.3 % at ±2°. "
+        f"A tiny model on clean synthetic rooms, on a CPU budget: not the size of any gain on real data. "
+        f"Set-up, every arm, confidence intervals, the runtimes and what the experiment does not show: "
         f"[docs/experiments.md](docs/experiments.md).")
 
 
@@ -270,7 +287,8 @@ def summary(runs: list[dict]) -> str:
         parts += ["Bounds of the issue (mean paired abs_rel change):", ""]
         parts += [f"- {d}: {100 * m:+.1f} % (bound {100 * bd:+.0f} %): {'holds' if ok else 'DOES NOT HOLD'}"
                   for d, bd, m, ok in bounds(runs)]
-        parts += ["", "Environments of the runs:", "", environments(runs), ""]
+        parts += ["", "Environments of the runs:", "", environments(runs), "",
+                  "Cost of the runs:", "", runtime_table(_task(runs, "depth")), ""]
     return "\n".join(parts)
 
 
