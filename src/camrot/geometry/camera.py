@@ -184,9 +184,12 @@ class Camera:
 
     def __init__(self, K: Any, width: Any, height: Any) -> None:
         K = validate_K(K)
-        K.setflags(write=False)
         w, h = _check_size(width, height)
         (fx, s, cx), (_, fy, cy) = K[:2].tolist()  # Python floats: the same IEEE arithmetic, no scalar overhead
+        self._set(K, fx, s, cx, fy, cy, w, h)
+
+    def _set(self, K: np.ndarray, fx: float, s: float, cx: float, fy: float, cy: float, w: int, h: int) -> None:
+        K.setflags(write=False)
         Ki = np.array([[1 / fx, -s / (fx * fy), (s * cy - cx * fy) / (fx * fy)],
                        [0.0, 1 / fy, -cy / fy], [0.0, 0.0, 1.0]])  # closed form, upper-triangular K
         Ki.setflags(write=False)
@@ -194,6 +197,21 @@ class Camera:
         object.__setattr__(self, "K", K)
         object.__setattr__(self, "width", w)
         object.__setattr__(self, "height", h)
+
+    @classmethod
+    def _of_entries(cls, fx: float, s: float, cx: float, fy: float, cy: float, width: int, height: int) -> "Camera":
+        """The camera of K = [[fx, s, cx], [0, fy, cy], [0, 0, 1]] (Python floats) and int sizes > 0 that the
+        caller computed from a validated camera (a canvas of it): equal to ``Camera(K, width, height)``, bit for
+        bit, without the array checks. Entries that :func:`check_intrinsics` would refuse (non-finite, fx or
+        fy <= 0, under its singularity bound, which depends on cx and cy) go through the full check, so the
+        refusal and its message are the same."""
+        big = max(1.0, abs(fx), abs(s), abs(cx), abs(fy), abs(cy))
+        if not (math.isfinite(fx + s + cx + fy + cy) and big < 1e100 and fx > 0 and fy > 0
+                and abs(fx * fy) >= 1e-12 * big ** 3):
+            return cls([[fx, s, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]], width, height)
+        cam = cls.__new__(cls)
+        cam._set(np.array([[fx, s, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]), fx, s, cx, fy, cy, width, height)
+        return cam
 
     # -- constructors -------------------------------------------------------
     @classmethod

@@ -61,9 +61,11 @@ def footprint(cam: Camera, A: np.ndarray, canvas: str = "expand") -> np.ndarray:
     Raises ValueError if a corner ray reaches z <= 0 (the ``canvas`` named in the message
     would be unbounded).
     """
-    rays = cam.rays(cam.corners()) @ np.asarray(A, dtype=np.float64).T
+    w, h = cam.width - 0.5, cam.height - 0.5  # cam.rays(cam.corners()), without the array-namespace overhead
+    corners = np.array([[-0.5, -0.5, 1.0], [w, -0.5, 1.0], [w, h, 1.0], [-0.5, h, 1.0]])
+    rays = (corners @ np.ascontiguousarray(cam.K_inv.T)) @ np.asarray(A, dtype=np.float64).T
     z = rays[:, 2]
-    if np.any(z <= _MIN_Z):
+    if (z <= _MIN_Z).any():
         raise ValueError(
             "the rotation sends an image corner to or behind the camera plane (z' <= 0), so the "
             f"{canvas!r} canvas would be unbounded (corner z' = {np.round(z, 4).tolist()}); use a smaller "
@@ -86,7 +88,9 @@ def centred_intrinsics(K: Any, width: int, height: int) -> Any:
 
 
 def _centred_camera(cam: Camera, width: int, height: int) -> Camera:
-    return Camera(centred_intrinsics(cam.K, width, height), width, height)
+    """:func:`centred_intrinsics` as a Camera (ints width, height > 0; fx, fy, skew of a validated camera)."""
+    (fx, s, _), (_, fy, _) = cam.K[:2].tolist()
+    return Camera._of_entries(fx, s, (width - 1) / 2.0, fy, (height - 1) / 2.0, width, height)
 
 
 def canvas_limit(cam: Camera, max_canvas: float) -> tuple[int, int]:
@@ -102,7 +106,12 @@ def canvas_limit(cam: Camera, max_canvas: float) -> tuple[int, int]:
 
 def _bound(cam: Camera, w: int, h: int, max_canvas: float, on_overflow: Overflow) -> tuple[int, int]:
     check_overflow(on_overflow)
-    limit_w, limit_h = canvas_limit(cam, max_canvas)
+    return _bound_checked(cam, w, h, check_max_canvas(max_canvas), on_overflow)
+
+
+def _bound_checked(cam: Camera, w: int, h: int, max_canvas: float, on_overflow: Overflow) -> tuple[int, int]:
+    """:func:`_bound` of a checked ``max_canvas`` (a float) and ``on_overflow``."""
+    limit_w = limit_h = int(math.floor(max_canvas * max(cam.width, cam.height)))  # canvas_limit
     if w <= limit_w and h <= limit_h:
         return w, h
     if on_overflow == "clamp":
@@ -125,15 +134,19 @@ def expand_canvas(cam: Camera, A: np.ndarray, max_canvas: float = DEFAULT_MAX_CA
     side (:func:`canvas_limit`); beyond it, raise (``on_overflow='error'``) or crop symmetrically
     (``'clamp'``).
     """
-    max_canvas, on_overflow = check_max_canvas(max_canvas), check_overflow(on_overflow)
-    w, h = _bound(cam, *expand_size(cam, A), max_canvas, on_overflow)
+    return _expand_checked(cam, A, check_max_canvas(max_canvas), check_overflow(on_overflow))
+
+
+def _expand_checked(cam: Camera, A: np.ndarray, max_canvas: float, on_overflow: Overflow) -> Camera:
+    """:func:`expand_canvas` of a checked ``max_canvas`` (a float) and ``on_overflow``."""
+    w, h = _bound_checked(cam, *expand_size(cam, A), max_canvas, on_overflow)
     return _centred_camera(cam, w, h)
 
 
 def expand_size(cam: Camera, A: np.ndarray) -> tuple[int, int]:
     """(W', H') of the ``expand`` canvas before any bound: ``ceil(2 max|u'|)``, ``ceil(2 max|v'|)``
     over the footprint corners. Raises ValueError if the canvas is unbounded."""
-    xmax, ymax = np.abs(footprint(cam, A, "expand")).max(0)
+    xmax, ymax = np.abs(footprint(cam, A, "expand")).max(0).tolist()
     lim = 1e6 * max(cam.width, cam.height)
     if not (xmax < lim and ymax < lim):
         raise ValueError(f"the 'expand' canvas is unbounded (half-size {xmax:.3g}x{ymax:.3g} px)")
@@ -248,9 +261,18 @@ def fit_camera(cam: Camera, output_size: Any) -> Camera:
     size = check_output_size(output_size)
     if size is None:
         raise TypeError("output_size must be a (width, height) pair of positive ints, got None")
+    return _fit_checked(cam, size)
+
+
+def _fit_checked(cam: Camera, size: tuple[int, int]) -> Camera:
+    """:func:`fit_camera` of a checked ``size``."""
     if size == cam.size:
         return cam
-    return Camera(fit_intrinsics(cam.K, cam.size, size), *size)
+    K = fit_intrinsics(cam.K, cam.size, size)
+    (fx, s, cx), (k10, fy, cy), last = K.tolist()
+    if k10 != 0 or last != [0.0, 0.0, 1.0]:  # exact for a validated K (fit_matrix's last row is [0, 0, 1])
+        return Camera(K, *size)
+    return Camera._of_entries(fx, s, cx, fy, cy, *size)
 
 
 def make_canvas(cam: Camera, A: np.ndarray, canvas: CanvasPolicy | Camera = "expand",
@@ -266,14 +288,14 @@ def make_canvas(cam: Camera, A: np.ndarray, canvas: CanvasPolicy | Camera = "exp
     dst: Camera
     if isinstance(canvas, Camera):
         dst = canvas
-    else:
+    else:  # each argument checked once, here; the helpers below trust them
         check_canvas_policy(canvas)
-        check_max_canvas(max_canvas)
+        max_canvas = check_max_canvas(max_canvas)
         check_overflow(on_overflow)
         if canvas == "expand":
-            dst = expand_canvas(cam, A, max_canvas, on_overflow)
+            dst = _expand_checked(cam, A, max_canvas, on_overflow)
         elif canvas == "same":
             dst = cam
         else:
             dst = valid_canvas(cam, A)
-    return dst if size is None else fit_camera(dst, size)
+    return dst if size is None else _fit_checked(dst, size)
