@@ -216,7 +216,8 @@ def main() -> None:
                "image": lambda: T.warp_image(d["img"]),
                "raw_mask": lambda: cv2.warpPerspective(ones, Hm, T.dst_size, flags=cv2.INTER_NEAREST),
                "mask": T.valid_mask,
-               "sw_nyu": f["sw_nyu"], "nyu": f["cr_nyu"], "sw_kitti": f["sw_kitti"], "kitti": f["cr_kitti"]}
+               "sw_nyu": f["sw_nyu"], "nyu": f["cr_nyu"], "sw_kitti": f["sw_kitti"], "kitti": f["cr_kitti"],
+               "rotation": lambda: camrot.rotation(d["cam"], **d["angles"])}  # the per-sample fixed cost
         fns.update({k: v for k, v in p.items() if callable(v)})
         versions |= {f"{k.split('_')[0]} {v}" for k, v in p.items() if k.endswith("_version")}
         med = median_rounds(fns, args.rounds, args.inner)
@@ -231,7 +232,7 @@ def main() -> None:
             extra = " (moonshot 0.80)" if key == "albu_persp" else ""
             print(f"{wh:>9}  {NAMES[key]:<50} {t:9.3f} {base:8.3f} {t / base:6.3f} {'<=' + format(goal, '.2f'):>6} "
                   f"{'ok' if t / base <= goal else 'MISSED'}{extra}")
-        print(f"{'':>9}  {'(raw RGB warp ' + format(med['raw_rgb'], '.3f') + ' ms; same-work floors: NYU ' + format(med['sw_nyu'], '.3f') + ', KITTI ' + format(med['sw_kitti'], '.3f') + ' ms)'}")
+        print(f"{'':>9}  {'(raw RGB warp ' + format(med['raw_rgb'], '.3f') + ' ms; same-work floors: NYU ' + format(med['sw_nyu'], '.3f') + ', KITTI ' + format(med['sw_kitti'], '.3f') + ' ms; camrot.rotation() alone ' + format(med['rotation'], '.3f') + ' ms)'}")
     if versions:
         print("\npeers: " + ", ".join(sorted(versions)))
 

@@ -252,7 +252,9 @@ def camera_velocity(R: Any, v_xz: Any) -> np.ndarray:
     """Camera-frame ground velocities (n, 2) = (vx, vz) after the point transform R:
     ``(R [vx, 0, vz])[[0, 2]]`` (the vertical part is 0, as the nuScenes converter drops it)."""
     v = np.asarray(v_xz, dtype=np.float64).reshape(-1, 2)
-    v3 = np.stack([v[:, 0], np.zeros(len(v)), v[:, 1]], 1) @ np.asarray(R, dtype=np.float64).T
+    v3 = np.zeros((len(v), 3))
+    v3[:, 0], v3[:, 2] = v[:, 0], v[:, 1]
+    v3 = v3 @ np.asarray(R, dtype=np.float64).T
     return v3[:, [0, 2]]
 
 
@@ -260,5 +262,7 @@ def lidar_velocity_to_camera(sensor2cam: Any, v_xy: Any) -> np.ndarray:
     """LiDAR-frame ground velocities (n, 2) = (vx, vy) -> camera-frame (vx, vz):
     ``(E_R [vx, vy, 0])[[0, 2]]`` with E_R the rotation of ``sensor2cam`` (4, 4)."""
     v = np.asarray(v_xy, dtype=np.float64).reshape(-1, 2)
-    v3 = np.c_[v, np.zeros(len(v))] @ np.asarray(sensor2cam, dtype=np.float64)[:3, :3].T
+    v3 = np.zeros((len(v), 3))
+    v3[:, :2] = v
+    v3 = v3 @ np.asarray(sensor2cam, dtype=np.float64)[:3, :3].T
     return v3[:, [0, 2]]

@@ -26,7 +26,13 @@ def _elementary(axis: int, angle: Any) -> Any:
         m = [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]] if axis == 0 else \
             [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]] if axis == 1 else [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
         return np.array(m)
-    angle = xp.asarray(angle) if xp is np else angle
+    if xp is np:  # an array of angles: fill one array (no stacks)
+        c, s = np.cos(angle), np.sin(angle)
+        out = np.zeros(np.shape(c) + (3, 3), np.result_type(c))
+        i, j = ((1, 2), (0, 2), (0, 1))[axis]  # the plane turned; +s at (j, i) for x and z, at (i, j) for y
+        out[..., axis, axis], out[..., i, i], out[..., j, j] = 1, c, c
+        out[..., j, i], out[..., i, j] = (-s, s) if axis == 1 else (s, -s)
+        return out
     c, s = xp.cos(angle), xp.sin(angle)
     o, z = xp.ones_like(c), xp.zeros_like(c)
     if axis == 0:

@@ -23,8 +23,9 @@ CAMERA_TO_CANONICAL = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.
 def R_can(theta: np.ndarray) -> np.ndarray:
     """Canonical (up = +z) yaw-only pose in camrot's cuboid axes (x = length, y = down, z = width)."""
     c, s = np.cos(theta), np.sin(theta)
-    z, o = np.zeros_like(c), np.ones_like(c)
-    return np.stack([np.stack([c, z, -s], -1), np.stack([s, z, c], -1), np.stack([z, -o, z], -1)], -2)
+    out = np.zeros(np.shape(c) + (3, 3), np.result_type(c))  # rows [c, 0, -s], [s, 0, c], [0, -1, 0]
+    out[..., 0, 0], out[..., 0, 2], out[..., 1, 0], out[..., 1, 2], out[..., 2, 1] = c, -s, s, c, -1
+    return out
 
 
 def _hull(p: np.ndarray) -> np.ndarray:
@@ -91,8 +92,9 @@ def yaw_only_fit(R: np.ndarray, center: np.ndarray, size: np.ndarray, box_mode: 
     n = len(R)
     theta = np.arctan2(R[:, 1, 0], R[:, 0, 0]) if n else np.zeros(0)
     c_out, s_out = center.copy(), size.copy()
+    exact = None
     if box_mode == "refit":
-        corners = cuboid_corners(R, center, size)
+        corners = exact = cuboid_corners(R, center, size)
         for i in range(n):
             th, cxy, length, width = _min_area_rect(corners[i, :, :2], float(theta[i]))
             z = corners[i, :, 2]
@@ -103,7 +105,8 @@ def yaw_only_fit(R: np.ndarray, center: np.ndarray, size: np.ndarray, box_mode: 
         raise ValueError(f"box_mode must be 'keep_yaw', 'refit' or 'error', got {box_mode!r}")
     if n == 0:
         return theta, c_out, s_out, np.zeros(0)
-    exact = cuboid_corners(R, center, size)
+    if exact is None:
+        exact = cuboid_corners(R, center, size)
     fit = cuboid_corners(R_can(theta), c_out, s_out)
     err = np.linalg.norm(exact - fit, axis=-1).max(-1)
     return theta, c_out, s_out, err
