@@ -191,6 +191,15 @@ def test_cli_unreachable_ray_address_is_a_one_line_error(camrot_data: Path, tmp_
     assert not list((tmp_path / "o").rglob("*.jpg"))
 
 
+@pytest.fixture
+def python_sigint():
+    """Python's own Ctrl-C handler for the test: a shell's background job (nohup, `cmd &`) starts pytest
+    with SIGINT ignored, and then the SIGINT these tests send would do nothing."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
 def _sigint_at(pid: int, at: str, name: str, times: int = 1) -> dict:
     """A unit that, when it is unit `at`, sends SIGINT to process `pid` (the driver) `times` times."""
     if name == at:
@@ -200,7 +209,7 @@ def _sigint_at(pid: int, at: str, name: str, times: int = 1) -> dict:
 
 
 @pytest.mark.parametrize("workers", [1, 2])
-def test_ctrl_c_stops_after_the_units_in_flight(tmp_path: Path, workers: int) -> None:
+def test_ctrl_c_stops_after_the_units_in_flight(tmp_path: Path, workers: int, python_sigint: None) -> None:
     """SIGINT to the driver while units run: the results in flight still come out, then KeyboardInterrupt;
     no more units start; their markers are kept, and a rerun does the rest."""
     done = tmp_path / "d"
@@ -216,7 +225,7 @@ def test_ctrl_c_stops_after_the_units_in_flight(tmp_path: Path, workers: int) ->
     assert sorted(rest + got) == [n for n, _ in units]
 
 
-def test_a_second_ctrl_c_stops_an_in_process_unit_at_once(tmp_path: Path) -> None:
+def test_a_second_ctrl_c_stops_an_in_process_unit_at_once(tmp_path: Path, python_sigint: None) -> None:
     done = tmp_path / "d"
     units = [(f"u{i}", (os.getpid(), "u1", f"u{i}", 2)) for i in range(4)]
     got = []
@@ -227,7 +236,7 @@ def test_a_second_ctrl_c_stops_an_in_process_unit_at_once(tmp_path: Path) -> Non
 
 
 @pytest.mark.slow
-def test_ray_ctrl_c_cancels_and_shuts_down(tmp_path: Path) -> None:
+def test_ray_ctrl_c_cancels_and_shuts_down(tmp_path: Path, python_sigint: None) -> None:
     """SIGINT to the driver while Ray tasks run: the tasks are cancelled, the Ray it started is shut down,
     KeyboardInterrupt comes out, and a rerun does exactly the units without a marker."""
     if os.environ.get("CI"):   # CI installs camrot[ray]: the Ray engine must be tested there, never skipped
