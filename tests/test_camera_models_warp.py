@@ -604,3 +604,23 @@ def test_valid_canvas_map_is_the_search_map_cut_out():
     assert T.valid_mask().all() and np.array_equal(rm.valid, T.map.valid)
     assert np.array_equal(rm.map_x, T.map.map_x) and np.array_equal(rm.map_y, T.map.map_y)
     assert np.array_equal(rm.w, T.map.w, equal_nan=True)
+
+
+def test_mirror_after_an_expand_canvas_past_the_fold():
+    """A wide fisheye turned onto an expand canvas reaches past the model's fold: the constructor refuses that
+    image, yet mirroring the turned camera (the policy's mirror after the turn) must work and be a pure flip."""
+    import camrot
+    wide = KannalaBrandt(np.array([[100.0, 0, 159.5], [0, 100.0, 119.5], [0, 0, 1]]), W, H, k1=0.05, k2=-0.01)
+    T = camrot.rotation(wide, yaw=40, canvas="expand")
+    with pytest.raises(ValueError, match="non-monotonic"):   # the canvas reaches past the fold (k2 < 0)
+        KannalaBrandt(T.dst.K, *T.dst.size, **wide.params)
+    Tm = T.then(camrot.mirror(T.dst))
+    assert Tm.is_mirror and Tm.dst == T.dst.mirrored("horizontal")
+    img = np.random.default_rng(9).integers(0, 255, (H, W, 3), dtype=np.uint8)
+    a, b = T.warp_image(img, "nearest"), Tm.warp_image(img, "nearest")
+    v = Tm.valid_mask()
+    assert v.mean() > 0.3 and np.array_equal(v, np.fliplr(T.valid_mask()))
+    assert (b[v] != np.fliplr(a)[v]).mean() < 1e-3   # nearest ties on float32 map rounding only
+    out = camrot.RandomCameraRotation(yaw=(40, 40), p=1.0, mirror=1.0, canvas="expand", seed=0)(
+        {"image": img, "camera_model": wide})
+    assert out["transform"].is_mirror and out["image"].shape[:2] == out["valid_mask"].shape

@@ -81,9 +81,12 @@ def test_mirrored_model_is_the_core_mirror():
     for m in (KB, DS, RadTan(np.array([[70.0, 0.5, 40.0], [0, 70.0, 35.5], [0, 0, 1]]), W, H, k1=-0.1, p2=0.002)):
         assert mirrored_model(m) == m.mirrored("horizontal")
     big = KB.with_camera(np.array([[33.0, 0, 80.0], [0, 33.0, 60.0], [0, 0, 1]]), 161, 121)
-    with pytest.raises(ValueError, match="non-monotonic"):
-        big.mirrored("horizontal")
-    assert mirrored_model(big).K[0, 2] == 80.0 and mirrored_model(mirrored_model(big)) == big
+    with pytest.raises(ValueError, match="non-monotonic"):   # this canvas reaches past KB's fold...
+        type(KB)(big.K, 161, 121, **KB.params)
+    assert mirrored_model(big).K[0, 2] == 80.0 and mirrored_model(mirrored_model(big)) == big   # ...its mirror is fine
+    uv, ok = big.project(np.array([[0.3, -0.2, 1.0], [-2.0, 0.5, 1.0]]))
+    uvm, okm = big.mirrored("horizontal").project(np.array([[-0.3, -0.2, 1.0], [2.0, 0.5, 1.0]]))
+    assert np.array_equal(ok, okm) and np.allclose(uvm[ok, 0], 160 - uv[ok, 0]) and np.allclose(uvm[ok, 1], uv[ok, 1])
 
 
 def test_mirror_of_an_unrotated_model_is_a_flip():

@@ -371,7 +371,12 @@ class CameraModel:
         params = {n: (-v if n in self.mirror_signs.get(axis, ()) else v) for n, v in self.params.items()}
         extra = {"check_image": self._check} if hasattr(self, "_check") else {}
         cls: Any = type(self)  # a subclass: its constructor takes the parameters
-        return cls(K, self.width, self.height, **params, **extra)
+        # The coefficients are checked on a 1x1 image at the principal point, then the mirrored affine part and
+        # size are put on as with_camera does: this image may be a canvas past a fisheye's fold (an expand
+        # canvas), which the constructor's image check would refuse although the mirror of a valid model is valid.
+        K0 = np.array(K, np.float64)
+        K0[:2, 2] = 0.0
+        return cls(K0, 1, 1, **params, **extra).with_camera(K, self.width, self.height)
 
     def project(self, X: Any) -> tuple[np.ndarray, np.ndarray]:
         """Camera-frame points or rays (..., 3) -> (uv (..., 2), valid (...)); NaN where not valid."""

@@ -122,12 +122,8 @@ def _models_of(cameras: Any) -> list[CameraModel] | None:
 
 
 def mirrored_model(model: CameraModel) -> CameraModel:
-    """``model.mirrored('horizontal')`` (coefficients and K mirrored), without re-running its constructor's image
-    check on the canvas: an expand canvas may reach past a fisheye's fold, as :meth:`CameraModel.with_camera` allows."""
-    K0 = np.array(model.K, np.float64)
-    K0[:2, 2] = 0.0  # a 1x1 image at the principal point: the coefficients' mirror, with no image to check
-    m = model.with_camera(K0, 1, 1).mirrored("horizontal")
-    return m.with_camera(mirrored_intrinsics(model.K, model.width, model.height, "horizontal"), *model.size)
+    """``model.mirrored('horizontal')``: coefficients and K mirrored (also on a canvas past a fisheye's fold)."""
+    return model.mirrored("horizontal")
 
 
 def _batch_of(*xs: Any) -> int:
