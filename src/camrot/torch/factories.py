@@ -158,8 +158,7 @@ def model_rotation(cameras: Any, yaw: Any = 0.0, pitch: Any = 0.0, roll: Any = 0
     """
     from .. import model_transform as mt
     from ..model_transform import ModelTransform
-    # the core's model rotation, past the deprecation shim of its old public name where there is one
-    core_rotation = getattr(mt, "_model_rotation", None) or mt.model_rotation
+    core_rotation = mt._model_rotation  # the core's model rotation (model_rotation is its deprecated alias)
 
     models = _models_of(cameras)
     if models is None:
