@@ -75,3 +75,12 @@ def test_cropped_shifts_the_principal_point():
     assert (c.cx, c.cy, c.width, c.height) == (277, 195, 565, 427)
     X = np.array([[0.1, 0.2, 2.0]])
     np.testing.assert_allclose(c.project(X)[0], cam.project(X)[0] - [43, 45])
+
+
+def test_huge_entries_are_refused_as_a_bad_K_not_an_overflow():
+    """1e300 in K: the scalar check's float power overflowed (OverflowError); now the usual ValueError."""
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # numpy's overflow in the batched check
+        with pytest.raises(ValueError, match="K is singular"):
+            camrot.Camera(np.array([[500.0, 0, 1e300], [0, 500.0, 10.0], [0, 0, 1]]), 640, 480)

@@ -63,7 +63,7 @@ def check_intrinsics(K: Any) -> Any:
         # a NaN or inf entry makes the sum non-finite; a non-finite sum of finite entries (overflow) is rechecked
         finite = math.isfinite(sum(flat)) or bool(np.isfinite(k).all())
         big = max(1.0, *map(abs, flat)) if finite else 1.0
-        ok = finite and k22 != 0 and abs(k00 * k11 * k22) >= 1e-12 * big ** 3
+        ok = finite and big < 1e100 and k22 != 0 and abs(k00 * k11 * k22) >= 1e-12 * big ** 3  # (float ** overflows)
         ok = ok and abs(k10 / k22) <= 1e-9 * abs(k11 / k22) and abs(k20 / k22) <= 1e-12 and abs(k21 / k22) <= 1e-12
         if ok and k00 / k22 > 0 and k11 / k22 > 0:
             return np.array([[k00 / k22, k01 / k22, k02 / k22], [0.0, k11 / k22, k12 / k22], [0.0, 0.0, 1.0]])
