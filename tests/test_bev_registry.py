@@ -7,10 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_bev_layouts import (CAMERAS, _bevfusion_results, _check_floor, _K4, _lidar2cam, _post, bevdet_results,
+from test_bev_layouts import (CAMERAS, _bevfusion_results, _check_floor, _lidar2cam, _post, bevdet_results,
                               colour_error, prepare_image_inputs)
 
 from camrot.adapters import bev, bev_registry
+from camrot.geometry.rig import intrinsics4
 from camrot.io.nuscenes import load_sample
 
 DATA = Path(__file__).parent / "data" / "nuscenes_demo"
@@ -84,7 +85,7 @@ def test_bevdet_step_feeds_prepare_image_inputs_unpatched(sample):
     def errors(out):
         got = prepare_image_inputs(out)
         return {n: colour_error(X, sample["cameras"][n]["image"], sample["cameras"][n]["lidar2img"], got[n][0],
-                                _K4(out["curr"]["cams"][n]["cam_intrinsic"]) @ _lidar2cam(out["curr"]["cams"][n]),
+                                intrinsics4(out["curr"]["cams"][n]["cam_intrinsic"]) @ _lidar2cam(out["curr"]["cams"][n]),
                                 post=_post(got[n][1])) for n in CAMERAS}
 
     floor = errors(bev_registry.BEVDetCameraRotation(p=0.0)(dict(res)))
