@@ -1,10 +1,12 @@
 """The CI-sized synthetic experiment: depth, arms none / 2DRot / 3DRot, seeds 0-2, the issue's bounds.
 
 These are 9 of the published table's runs (same configs: ``runner.plan("ci", ...)`` with
-``RunConfig``'s defaults), trained in 2 one-thread processes; see docs/experiments.md for the
-time it took. It asserts the bounds that issue 25 set, on the mean paired abs_rel change of
-3DRot: <= -10 % against none and <= -7 % against 2DRot at the +-10 deg test tilt, and at most
-+5 % at the +-2 deg training tilt. It runs where ``CAMROT_EXPERIMENT=1`` (scripts/test.sh, hence
+``RunConfig``'s defaults), trained in 2 one-thread processes: about 510 CPU-seconds, i.e. about
+4.5 minutes on 2 idle cores (estimated from the runs' recorded CPU time; docs/experiments.md).
+It asserts the bounds that issue 25 set, on the mean paired abs_rel change of 3DRot: <= -10 %
+against none and <= -7 % against 2DRot at the +-10 deg test tilt, and at most +5 % at the +-2 deg
+training tilt. The published round-two runs do NOT meet them (docs/experiments.md gives the
+numbers), so this test fails where it runs until the experiment does; the bounds stay the issue's. It runs where ``CAMROT_EXPERIMENT=1`` (scripts/test.sh, hence
 CI, sets it): on a shared developer machine a plain ``pytest`` skips it. Core env only: the numpy1
 nox session ignores this file.
 """

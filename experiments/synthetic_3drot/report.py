@@ -8,6 +8,7 @@ t-interval over seeds. A difference is *decided* when that interval excludes 0.
 """
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -302,4 +303,5 @@ def update_docs(runs: list[dict], doc: Path, readme: Path | None = None) -> None
 
     put(doc, "<!-- results:start -->", "<!-- results:end -->", summary(runs))
     if readme is not None:
-        put(readme, "<!-- experiment:start -->", "<!-- experiment:end -->", readme_paragraph(runs))
+        text = textwrap.fill(readme_paragraph(runs), 105, break_long_words=False, break_on_hyphens=False)
+        put(readme, "<!-- experiment:start -->", "<!-- experiment:end -->", text)
