@@ -191,7 +191,8 @@ def runtime_table(runs: list[dict]) -> str:
 
 def plot(runs: list[dict], task: str, path: Path, metric: str | None = None) -> Path:
     """One figure, every variant against the test tilt: left the mean metric over seeds, right the
-    mean paired change against ``none`` with its 95 % t-interval."""
+    mean paired change against ``none`` (a rotation arm trained at another tilt: against ``none`` at that
+    tilt) with its 95 % t-interval."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -203,18 +204,21 @@ def plot(runs: list[dict], task: str, path: Path, metric: str | None = None) -> 
     for i, var in enumerate(_variants(runs)):
         xs = [float(t) for t in tilts if values(runs, task, var, t, metric)]
         ys = [np.mean(list(values(runs, task, var, f"{x:g}", metric).values())) for x in xs]
-        style = dict(marker="os^vD<>ph*"[i % 10], ls="--" if "@" in var else "-", lw=1.2, ms=4)
-        line, = ax0.plot(xs, ys, label=label(var), **style)
+        style = dict(marker="os^vD<>ph*"[i % 10], ls="--" if "@" in var else "-", lw=1.2, ms=4,
+                     color=plt.get_cmap("tab20")(i % 20))
+        ax0.plot(xs, ys, label=label(var), **style)
         if var == "none":
             continue
-        pts = [(x, paired_delta(runs, task, var, "none", f"{x:g}", metric)) for x in xs]
+        arm, _, t = var.partition("@")
+        base = f"none@{t}" if t and arm != "none" else "none"      # a rotation arm against none at its tilt
+        pts = [(x, paired_delta(runs, task, var, base, f"{x:g}", metric)) for x in xs]
         # one seed: the point alone, no interval
         pts = [(x, paired_ci(list(d.values())) if len(d) >= 2 else (d[min(d)],) * 3) for x, d in pts if d]
         if pts:
             off = 0.12 * (i - len(_variants(runs)) / 2)
             x = np.array([p[0] for p in pts]) + off
             m, lo, hi = (np.array([100 * p[1][k] for p in pts]) for k in range(3))
-            ax1.errorbar(x, m, yerr=[m - lo, hi - m], color=line.get_color(), capsize=2, **style)
+            ax1.errorbar(x, m, yerr=[m - lo, hi - m], capsize=2, **style)
     ax1.axhline(0, color="0.5", lw=0.8)
     for ax in (ax0, ax1):
         ax.axvspan(0, TRAIN_TILT, color="0.92", zorder=0)
@@ -223,9 +227,9 @@ def plot(runs: list[dict], task: str, path: Path, metric: str | None = None) -> 
         ax.grid(alpha=0.3)
     ax0.set_ylabel(f"{metric} (mean over seeds)")
     ax1.set_ylabel(f"{metric}: paired change vs none (%), 95% CI")
+    ax1.set_title("paired change vs none trained at the same tilt (t-interval over seeds)", fontsize=9)
     ax1.text(0.02, 0.02, "no bar: one seed", transform=ax1.transAxes, fontsize=7, color="0.4")
     ax0.set_title(f"synthetic rooms, {task}: trained at ±{TRAIN_TILT:g}° unless stated", fontsize=9)
-    ax1.set_title("per-seed paired change against none (t-interval over seeds)", fontsize=9)
     ax0.legend(fontsize=6.5)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
