@@ -130,6 +130,9 @@ def check_samples(samples: Any) -> int:
     return int(samples)
 
 
+_EYE3 = np.eye(3)
+_EYE3.setflags(write=False)
+
 #: Points per cuboid edge of the curved-edge 2D boxes (camera models; see ModelTransform.boxes2d_from_cuboids).
 EDGE_SAMPLES = 64
 
@@ -167,11 +170,21 @@ class CameraTransform:
 
     def _setup(self, A: np.ndarray, src: Camera, dst: Camera) -> None:
         A.setflags(write=False)
-        self.A, self.src, self.dst = A, src, dst
-        self.H = homography(src.K, A, dst.K, src.K_inv)
-        self.H_inv = homography(dst.K, np.linalg.inv(A), src.K, dst.K_inv)
-        self.H.setflags(write=False)
-        self.H_inv.setflags(write=False)
+        self.A, self.src, self.dst = A, src, dst  # H and H_inv: built on first use (sparse targets need neither)
+
+    @cached_property
+    def H(self) -> np.ndarray:
+        """(3, 3) src -> dst pixel homography ``K_dst A K_src^-1``, read-only."""
+        H = homography(self.src.K, self.A, self.dst.K, self.src.K_inv)
+        H.setflags(write=False)
+        return H
+
+    @cached_property
+    def H_inv(self) -> np.ndarray:
+        """(3, 3) dst -> src pixel homography ``K_src A^-1 K_dst^-1``, read-only."""
+        H_inv = homography(self.dst.K, np.linalg.inv(self.A), self.src.K, self.dst.K_inv)
+        H_inv.setflags(write=False)
+        return H_inv
 
     # -- algebra ------------------------------------------------------------
     def then(self, other: Any) -> Any:
@@ -435,7 +448,7 @@ class CameraTransform:
         if len(sz) and sz.min() < 0:
             raise ValueError(f"cuboid sizes must be >= 0 (full side lengths), got {sz[(sz < 0).any(1)][0].tolist()}")
         G = Ro @ np.ascontiguousarray(np.swapaxes(Ro, -1, -2))  # R R^T - I: one reduction for the whole stack
-        G -= np.eye(3)
+        G -= _EYE3
         if len(Ro) and np.abs(G, out=G).max() > 1e-5:
             err = orthonormality_error(Ro)
             i = int(np.argmax(err))
@@ -445,8 +458,10 @@ class CameraTransform:
         if self.is_mirror and chirality == "safe":
             R_new = R_new @ chirality_fix(free_axis)
         m = _padding(mask, len(c))
-        return (_keep_padding(R_new, Ro, m), _keep_padding(update_points(c, self.A), c, m),
-                _keep_padding(sz * s, sz, m))
+        out = (_keep_padding(R_new, Ro, m), _keep_padding(update_points(c, self.A), c, m),
+               _keep_padding(sz * s, sz, m))
+        self._cuboids_out = out  # fresh float64 arrays of checked shapes: boxes2d_from_cuboids' trusted path
+        return out
 
     def apply_corners(self, corners: Any, free_axis: int = FREE_AXIS, chirality: Chirality = "safe",
                       mask: Any = None) -> np.ndarray:
@@ -533,8 +548,17 @@ class CameraTransform:
         """
         check_samples(samples)
         near = real_number("near", near, positive=True)
-        corners = cuboid_corners(_stack("R_obj", R_obj, (3, 3)), _stack("center", center, (3,)),
-                                 _stack("size", size, (3,)))
+        last = self.__dict__.get("_cuboids_out")
+        if last is not None and R_obj is last[0] and center is last[1] and size is last[2] \
+                and R_obj.dtype == center.dtype == size.dtype == np.float64 \
+                and R_obj.shape[1:] == (3, 3) and center.shape[1:] == size.shape[1:] == (3,):
+            # the arrays apply_cuboids just returned: only the finite check, as the caller may have written into them
+            Ro, c, sz = R_obj, center, size
+            for name, a in (("R_obj", Ro), ("center", c), ("size", sz)):
+                _check_finite(name, a)
+        else:
+            Ro, c, sz = _stack("R_obj", R_obj, (3, 3)), _stack("center", center, (3,)), _stack("size", size, (3,))
+        corners = cuboid_corners(Ro, c, sz)
         boxes, front = clipped_projection_boxes(self.dst.K, corners, near)
         if clip:
             boxes = clip_boxes(boxes, *self.dst_size)  # NaN (all behind) stays NaN
