@@ -2,7 +2,8 @@
 
 These are 9 of the published table's runs (same configs: ``runner.plan("ci", ...)`` with
 ``RunConfig``'s defaults), trained in 2 one-thread processes: about 510 CPU-seconds, i.e. about
-4.5 minutes on 2 idle cores (estimated from the runs' recorded CPU time; docs/experiments.md).
+4.5 minutes on 2 idle cores (estimated from the runs' recorded CPU time; on 2 shared cores at load
+3.6-8 it had not finished after 9 min 50 s; docs/experiments.md).
 It asserts the bounds that issue 25 set, on the mean paired abs_rel change of 3DRot: <= -10 %
 against none and <= -7 % against 2DRot at the +-10 deg test tilt, and at most +5 % at the +-2 deg
 training tilt. The published round-two runs do NOT meet them (docs/experiments.md gives the
