@@ -107,20 +107,23 @@ TRAIN_KEY, TEST_KEY, ORACLE_KEY = 0, 1, 3
 TASK_ID = {"depth": 0, "box": 1}
 
 
-def design_policy(seed: int | None = None, mirror: float = 0.0, p: float = P) -> camrot.RandomCameraRotation:
-    """The 3DRot arm's policy (also the pose draws of the oracle and the 3DRot-approx warps)."""
-    return camrot.RandomCameraRotation(pitch=AUG, roll=AUG, p=p, mirror=mirror, canvas="same", seed=seed)
+def design_policy(seed: int | None = None, mirror: float = 0.0, p: float = P, aug: float = AUG,
+                  aug_yaw: float = 0.0) -> camrot.RandomCameraRotation:
+    """The 3DRot arm's policy (also the pose draws of the oracle and the 3DRot-approx warps): pitch and roll
+    U(+-aug), yaw U(+-aug_yaw) (round one: aug = aug_yaw = 10)."""
+    return camrot.RandomCameraRotation(yaw=aug_yaw, pitch=aug, roll=aug, p=p, mirror=mirror, canvas="same",
+                                       seed=seed)
 
 
 @lru_cache(maxsize=2)
 def train_set(seed: int, n: int, tilt: float, task: str, size: tuple[int, int] = NYU_CAMERA.size,
-              oracle: bool = False, p: float = P) -> Frames:
+              oracle: bool = False, p: float = P, aug: float = AUG, aug_yaw: float = 0.0) -> Frames:
     """The training renders of a seed; ``oracle``: the same rooms and poses, each rendered after one
     draw of :func:`design_policy` (a rotation with probability P, else the pose itself)."""
     cam = camera(*size)
     extra = None
     if oracle:
-        pol, rng = design_policy(p=p), np.random.default_rng(np.random.SeedSequence([ORACLE_KEY, TASK_ID[task], seed]))
+        pol, rng = design_policy(p=p, aug=aug, aug_yaw=aug_yaw), np.random.default_rng(np.random.SeedSequence([ORACLE_KEY, TASK_ID[task], seed]))
         extra = np.stack([pol.sample_transform(cam, rng).R for _ in range(n)])
     return render_set((TRAIN_KEY, TASK_ID[task], seed), n, tilt, task, cam, extra)
 
@@ -161,21 +164,21 @@ def shift2d_transform(cam: camrot.Camera, angle: float, pitch: float) -> camrot.
 class Augmenter:
     """The augmentation of one arm, seeded: ``aug(frames, i) -> Sample``."""
 
-    def __init__(self, arm: str, seed: int, p: float = P) -> None:
+    def __init__(self, arm: str, seed: int, p: float = P, aug: float = AUG, aug_yaw: float = 0.0) -> None:
         if arm not in ARMS:
             raise ValueError(f"arm must be one of {ARMS}, got {arm!r}")
-        self.arm, self.p = arm, p
+        self.arm, self.p, self.aug = arm, p, aug
         self.policy: camrot.RandomCameraRotation | None = None
         self.rot2d: Rot2D | None = None
         self.rng = np.random.default_rng(seed)
         if arm == "2drot":
-            self.rot2d = Rot2D(prob=p, degree=AUG, seed=seed)
+            self.rot2d = Rot2D(prob=p, degree=aug, seed=seed)
         elif arm in ("3drot", "3drot_approx"):
-            self.policy = design_policy(seed, p=p)
+            self.policy = design_policy(seed, p=p, aug=aug, aug_yaw=aug_yaw)
         elif arm == "3drot_mirror":
-            self.policy = design_policy(seed, mirror=0.5, p=p)
+            self.policy = design_policy(seed, mirror=0.5, p=p, aug=aug, aug_yaw=aug_yaw)
         elif arm == "3drot_roll":
-            self.policy = camrot.RandomCameraRotation(roll=AUG, p=p, canvas="same", seed=seed)
+            self.policy = camrot.RandomCameraRotation(roll=aug, p=p, canvas="same", seed=seed)
         elif arm == "nyu_bts":
             self.policy = camrot.presets.nyu_bts(canvas="same", seed=seed)
 
@@ -190,7 +193,7 @@ class Augmenter:
                 T = self.policy.sample_transform(cam)
             else:
                 u = self.rng.random(3)
-                T = shift2d_transform(cam, (2 * u[1] - 1) * AUG, (2 * u[2] - 1) * AUG) if u[0] < self.p else \
+                T = shift2d_transform(cam, (2 * u[1] - 1) * self.aug, (2 * u[2] - 1) * self.aug) if u[0] < self.p else \
                     camrot.identity(cam)
             d = T.warp_image(dep, "nearest")
             return Sample(T.warp_image(img), d, T.valid_mask() & (d > 0))

@@ -91,7 +91,11 @@ CORE_ARMS = ("none", "2drot", "3drot", "3drot_approx", "2drot_shift", "oracle")
 EXTRA = (("3drot_roll", 2.0), ("3drot_mirror", 2.0), ("none", 10.0), ("none", 8.0), ("3drot", 8.0))
 NO_SHIFT_TILTS = (2.0, 8.0, 10.0, 15.0)
 PLANS = {"table": "the published table: CORE_ARMS on every seed, then EXTRA on the first EXTRA_SEEDS seeds",
-         "ci": "the CI-sized check: none / 2DRot / 3DRot"}
+         "ci": "none / 2DRot / 3DRot at the round-two size",
+         "round1": "round one's configuration (64 x 48, 1000 x 32 iterations, +-10 deg on yaw, pitch and roll): "
+                   "none / 2DRot / 3DRot, the CI regression check"}
+#: round one's run size and augmentation range (docs/experiments.md, "Round one")
+ROUND1 = dict(width=64, height=48, iters=1000, batch=32, n_test=400, aug=10.0, aug_yaw=10.0)
 EXTRA_SEEDS = 3
 
 
@@ -100,6 +104,8 @@ def plan(name: str, seeds: Iterable[int]) -> list[RunConfig]:
     seeds = list(seeds)
     if name == "ci":
         return [RunConfig(arm=a, seed=s) for s in seeds for a in ("none", "2drot", "3drot")]
+    if name == "round1":
+        return [RunConfig(arm=a, seed=s, **ROUND1) for s in seeds for a in ("none", "2drot", "3drot")]
     if name != "table":
         raise ValueError(f"plan must be one of {sorted(PLANS)}, got {name!r}")
     out = [RunConfig(arm=a, seed=s) for s in seeds for a in CORE_ARMS]

@@ -45,6 +45,8 @@ class RunConfig:
     log_every: int = 50
     p: float = 0.8                    # probability that a rotation arm fires (not nyu_bts: its own)
     width: int = 0                    # image size; 0: 32 x 24 for depth, 64 x 48 (its network's) for box
+    aug: float = 8.0                  # pitch / roll range of the rotation arms (data.AUG; round one: 10)
+    aug_yaw: float = 0.0              # yaw range of the 3DRot arms (round one: 10)
     height: int = 0
 
     def __post_init__(self) -> None:
@@ -162,13 +164,13 @@ def run(cfg: RunConfig, progress: Callable[[int, float], None] | None = None) ->
     torch.use_deterministic_algorithms(True)
     torch.manual_seed(cfg.seed)
     train = train_set(cfg.seed, cfg.n_train, cfg.train_tilt, cfg.task, cfg.size, oracle=cfg.arm == "oracle",
-                      p=cfg.p)
+                      p=cfg.p, aug=cfg.aug, aug_yaw=cfg.aug_yaw)
     cam = camera(*cfg.size)
     model = (TinyUNet() if cfg.task == "depth" else BoxNet()).to(memory_format=torch.channels_last)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.iters, pct_start=0.1)
     order = np.random.default_rng(np.random.SeedSequence([2, cfg.seed]))
-    aug = Augmenter(cfg.arm, seed=1000 * cfg.seed + 7, p=cfg.p)
+    aug = Augmenter(cfg.arm, seed=1000 * cfg.seed + 7, p=cfg.p, aug=cfg.aug, aug_yaw=cfg.aug_yaw)
     losses, window = [], []
     t0 = time.perf_counter()
     model.train()
