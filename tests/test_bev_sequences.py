@@ -11,10 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _bev_inputs import bevdet_cams
 
 from camrot.adapters.bev import bevdet, petr, sequence_key, sparse4d
 from camrot.geometry import apply_homography
-from camrot.geometry.rig import matrix_to_quaternion, quaternion_to_matrix, rotation4, transform_points
+from camrot.geometry.rig import quaternion_to_matrix, rotation4, transform_points
 from camrot.io.nuscenes import CAMERAS, load_sample
 from camrot.rig import RandomRigRotation, Rig, rig_rotation
 
@@ -33,20 +34,6 @@ def _rt(q, t):
     return M
 
 
-def _info(sample, ego2global):
-    cams = {}
-    for n in CAMERAS:
-        d = sample["cameras"][n]
-        c2l = np.linalg.inv(d["lidar2cam"])
-        cams[n] = {"data_path": d["img_path"], "cam_intrinsic": d["K"],
-                   "sensor2ego_rotation": matrix_to_quaternion(d["cam2ego"][:3, :3]).tolist(),
-                   "sensor2ego_translation": d["cam2ego"][:3, 3].tolist(),
-                   "sensor2lidar_rotation": c2l[:3, :3], "sensor2lidar_translation": c2l[:3, 3],
-                   "ego2global_rotation": matrix_to_quaternion(ego2global[:3, :3]).tolist(),
-                   "ego2global_translation": ego2global[:3, 3].tolist()}
-    return {"cams": cams}
-
-
 def _bevdet4d(sample):
     e2g = sample["ego2global"]
     motion = np.eye(4)   # the previous frame: 1.2 m behind, turned by 2 degrees
@@ -55,7 +42,7 @@ def _bevdet4d(sample):
     motion[:3, 3] = [-1.2, 0.1, 0.0]
     rng = np.random.default_rng(0)
     prev_imgs = {n: rng.integers(0, 255, sample["cameras"][n]["image"].shape, dtype=np.uint8) for n in CAMERAS}
-    return {"curr": _info(sample, e2g), "adjacent": [_info(sample, e2g @ motion)], "cam_names": list(CAMERAS),
+    return {"curr": {"cams": bevdet_cams(sample, e2g)}, "adjacent": [{"cams": bevdet_cams(sample, e2g @ motion)}], "cam_names": list(CAMERAS),
             "camrot_images": {n: sample["cameras"][n]["image"] for n in CAMERAS},
             "camrot_adjacent_images": [prev_imgs]}
 
