@@ -1,4 +1,5 @@
-"""The trusted path of boxes2d_from_cuboids (the arrays apply_cuboids just returned) and the lazy homographies."""
+"""boxes2d_from_cuboids of the arrays apply_cuboids returned (float64 arrays skip the conversion, not the checks),
+and the lazy homographies."""
 import numpy as np
 import pytest
 
@@ -20,11 +21,11 @@ def _cuboids(n: int = 12, seed: int = 0):
 
 @pytest.mark.parametrize("make", [lambda: camrot.rotation(CAM, yaw=20, pitch=-8, roll=15),
                                   lambda: camrot.mirror(CAM)])
-def test_trusted_path_equals_checked_path_and_an_oracle(make):
+def test_returned_arrays_equal_their_copies_and_an_oracle(make):
     T = make()
     out = T.apply_cuboids(*_cuboids())
     fast = T.boxes2d_from_cuboids(*out)
-    slow = T.boxes2d_from_cuboids(*(a.copy() for a in out))  # copies: not the returned objects, fully checked
+    slow = T.boxes2d_from_cuboids(*(a.copy() for a in out))  # copies: not the returned objects
     for a, b in zip(fast, slow):
         assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
     # oracle: the geometry functions on the returned pose, in the destination camera
@@ -35,7 +36,7 @@ def test_trusted_path_equals_checked_path_and_an_oracle(make):
 
 
 @pytest.mark.parametrize("i, name", [(0, "R_obj"), (1, "center"), (2, "size")])
-def test_trusted_path_still_refuses_values_written_after_apply_cuboids(i, name):
+def test_values_written_after_apply_cuboids_are_refused(i, name):
     T = camrot.rotation(CAM, yaw=5)
     out = T.apply_cuboids(*_cuboids())
     out[i].flat[3] = np.nan
@@ -43,7 +44,7 @@ def test_trusted_path_still_refuses_values_written_after_apply_cuboids(i, name):
         T.boxes2d_from_cuboids(*out)
 
 
-def test_other_arrays_take_the_checked_path():
+def test_bad_arrays_after_apply_cuboids_are_refused():
     T = camrot.rotation(CAM, yaw=5)
     R, c, s = T.apply_cuboids(*_cuboids())
     with pytest.raises(ValueError, match="center must have shape"):

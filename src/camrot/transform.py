@@ -458,10 +458,8 @@ class CameraTransform:
         if self.is_mirror and chirality == "safe":
             R_new = R_new @ chirality_fix(free_axis)
         m = _padding(mask, len(c))
-        out = (_keep_padding(R_new, Ro, m), _keep_padding(update_points(c, self.A), c, m),
-               _keep_padding(sz * s, sz, m))
-        self._cuboids_out = out  # fresh float64 arrays of checked shapes: boxes2d_from_cuboids' trusted path
-        return out
+        return (_keep_padding(R_new, Ro, m), _keep_padding(update_points(c, self.A), c, m),
+                _keep_padding(sz * s, sz, m))
 
     def apply_corners(self, corners: Any, free_axis: int = FREE_AXIS, chirality: Chirality = "safe",
                       mask: Any = None) -> np.ndarray:
@@ -548,17 +546,8 @@ class CameraTransform:
         """
         check_samples(samples)
         near = real_number("near", near, positive=True)
-        last = self.__dict__.get("_cuboids_out")
-        if last is not None and R_obj is last[0] and center is last[1] and size is last[2] \
-                and R_obj.dtype == center.dtype == size.dtype == np.float64 \
-                and R_obj.shape[1:] == (3, 3) and center.shape[1:] == size.shape[1:] == (3,):
-            # the arrays apply_cuboids just returned: only the finite check, as the caller may have written into them
-            Ro, c, sz = R_obj, center, size
-            for name, a in (("R_obj", Ro), ("center", c), ("size", sz)):
-                _check_finite(name, a)
-        else:
-            Ro, c, sz = _stack("R_obj", R_obj, (3, 3)), _stack("center", center, (3,)), _stack("size", size, (3,))
-        corners = cuboid_corners(Ro, c, sz)
+        corners = cuboid_corners(_stack("R_obj", R_obj, (3, 3)), _stack("center", center, (3,)),
+                                 _stack("size", size, (3,)))
         boxes, front = clipped_projection_boxes(self.dst.K, corners, near)
         if clip:
             boxes = clip_boxes(boxes, *self.dst_size)  # NaN (all behind) stays NaN
