@@ -319,12 +319,6 @@ def _model_identity(model: CameraModel, size: tuple[int, int] | None = None,
     return rotation(model, R=np.eye(3), canvas="same", max_canvas=max_canvas, output_size=size)
 
 
-def _is_identity(T: AnyTransform) -> bool:
-    if isinstance(T.dst, CameraModel):
-        return (T.dst is T.src or T.dst == T.src) and float(np.abs(T.R - np.eye(3)).max()) <= 1e-12
-    return bool(T.is_identity)
-
-
 def _cameras_of(sample: Mapping[str, Any]) -> Mapping[str, Any]:
     if not isinstance(sample, Mapping):
         raise TypeError(f"a rig sample must be a dict, got {type(sample).__name__}")
@@ -362,7 +356,7 @@ class RigTransform:
         for c in rig:
             T = transforms.get(c.name)
             if T is None:
-                T = _model_identity(c.camera) if isinstance(c.camera, CameraModel) else identity(c.camera)
+                T = identity(c.camera)
             if c.is_model and not isinstance(T, ModelTransform):
                 raise TypeError(f"camera {c.name!r}: transforms[{c.name!r}] must be a ModelTransform for this camera "
                                 f"model (e.g. camrot.rotation(model, R=...)), got "
@@ -379,7 +373,7 @@ class RigTransform:
             Ts[c.name] = T
         self.src = rig
         self.transforms: Mapping[str, AnyTransform] = Ts
-        self.dst = Rig([c if _is_identity(Ts[c.name]) else RigCamera._trusted(
+        self.dst = Rig([c if Ts[c.name].is_identity else RigCamera._trusted(
             c.name, Ts[c.name].dst,
             {k: _read_only(turn_extrinsic(k, Ts[c.name].R, E)) for k, E in c.extrinsics.items()})
             for c in rig])
@@ -396,14 +390,14 @@ class RigTransform:
 
     @property
     def is_identity(self) -> bool:
-        return all(_is_identity(T) for T in self.transforms.values())
+        return all(T.is_identity for T in self.transforms.values())
 
     def inverse(self) -> "RigTransform":
         """The rig transform that turns every camera back (``dst`` -> ``src``)."""
         return RigTransform(self.dst, {n: T.inverse() for n, T in self.transforms.items()})
 
     def __repr__(self) -> str:
-        turned = {n: np.round(T.R, 4).tolist() for n, T in self.transforms.items() if not _is_identity(T)}
+        turned = {n: np.round(T.R, 4).tolist() for n, T in self.transforms.items() if not T.is_identity}
         return f"RigTransform({turned})"
 
     # -- the sample ---------------------------------------------------------------------------
@@ -464,7 +458,7 @@ def _apply_camera(name: str, T: AnyTransform, d: Mapping[str, Any], c: RigCamera
                   lidar_cuboids: Any, objects: Mapping[str, Any], box_mode: BoxMode, error_tol: float, points: Any,
                   valid_mask: bool, options: Mapping[str, Any], box_points: Any = None,
                   turned: Mapping[str, np.ndarray] | None = None) -> dict:
-    if _is_identity(T):
+    if T.is_identity:
         out = {k: _copy(v) for k, v in d.items()}
         out["valid_mask"], out["transform"] = T.valid_mask(), T
         inst = out.get("instances")
