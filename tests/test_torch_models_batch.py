@@ -15,7 +15,7 @@ import camrot.torch as ct  # noqa: E402
 from camrot.geometry.camera import Camera, resize_pixels  # noqa: E402
 from camrot.geometry.models import DoubleSphere, KannalaBrandt, Pinhole, RadTan  # noqa: E402
 from camrot import model_transform as mt  # noqa: E402
-from camrot.torch.factories import mirrored_model  # noqa: E402
+from camrot.model_policy import mirrored_model  # noqa: E402
 from camrot.torch_data import collate  # noqa: E402
 
 W, H = 96, 72

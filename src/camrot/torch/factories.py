@@ -121,11 +121,6 @@ def _models_of(cameras: Any) -> list[CameraModel] | None:
     return None
 
 
-def mirrored_model(model: CameraModel) -> CameraModel:
-    """``model.mirrored('horizontal')``: coefficients and K mirrored (also on a canvas past a fisheye's fold)."""
-    return model.mirrored("horizontal")
-
-
 def _batch_of(*xs: Any) -> int:
     """The batch size of per-sample arguments given for one camera: the longest (B,) among them (1 if all scalars)."""
     return max([1] + [int(x.numel()) if isinstance(x, torch.Tensor) else int(np.size(x)) for x in xs])
@@ -202,7 +197,7 @@ def model_rotation(cameras: Any, yaw: Any = 0.0, pitch: Any = 0.0, roll: Any = 0
               ModelTransform(T.R, T.src, T.dst.with_camera(fit_intrinsics(T.dst.K, T.dst_size, size), *size))
               for T in Ts]
     M = mirror_matrix("horizontal")
-    Ts = [ModelTransform(M @ T.R, T.src, mirrored_model(T.dst)) if mb else T for T, mb in zip(Ts, mirrors)]
+    Ts = [ModelTransform(M @ T.R, T.src, T.dst.mirrored("horizontal")) if mb else T for T, mb in zip(Ts, mirrors)]
     return BatchedModelTransform(Ts, device=device, maps=maps)
 
 
