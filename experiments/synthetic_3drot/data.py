@@ -26,6 +26,11 @@ Arms:
   (same rooms, same pose distribution as 3DRot, exact pixels, no holes): the upper bound;
 - ``nyu_bts``: the paper's NYU preset ``camrot.presets.nyu_bts(canvas="same")`` (p=0.7, 2-2-5).
 
+Tasks: ``depth`` (log depth, abs_rel), ``box`` (one box a room: centre and rotation, TRANS and GRAV) and
+``det`` (``DET_BOXES`` boxes a room, detected with AP3D over 3D IoU thresholds: ``detection.py``). The box
+tasks take the arms of ``BOX_ARMS`` and the oracle: a 2D pipeline's labels there are the image-rotated projected centres
+with z kept and the boxes rolled.
+
 Settings other than the arm (``RunConfig.train_tilt``) give the wide-train control (``none`` at
 +-10 deg) and the no-shift setting (train and test at +-8 deg).
 """
@@ -40,7 +45,7 @@ import camrot
 from camrot.baselines import Rot2D, rot2d_matrix
 from camrot.geometry import apply_homography, camera_rotation
 
-from .scene import NYU_CAMERA, box_in_camera, random_room, render
+from .scene import NYU_CAMERA, box_in_camera, boxes_in_view, random_room, render
 
 ARMS = ("none", "2drot", "2drot_shift", "3drot", "3drot_approx", "3drot_roll", "3drot_mirror", "oracle",
         "nyu_bts")
@@ -48,7 +53,8 @@ LABELS = {"none": "none", "2drot": "2DRot", "2drot_shift": "2DRot + shift", "3dr
           "3drot_approx": "3DRot-approx (no depth update)", "3drot_roll": "3DRot roll-only",
           "3drot_mirror": "3DRot + mirror (full)", "oracle": "oracle (true renders)", "nyu_bts": "3DRot NYU preset"}
 BOX_ARMS = ("none", "2drot", "3drot", "3drot_roll", "3drot_mirror", "nyu_bts")   # arms with box labels
-TASKS = ("depth", "box")
+TASKS = ("depth", "box", "det")
+DET_BOXES = 3      # boxes per room in the detection task
 YAW_RANGE = 45.0
 AUG = 8.0          # pitch / roll range of every rotation arm, degrees
 P = 0.8            # probability that a rotation arm fires
@@ -63,7 +69,8 @@ def camera(width: int, height: int) -> camrot.Camera:
 class Frames:
     """N renders: images (N, H, W, 3) float32, depth (N, H, W) float32 metres, poses (N, 3)
     (yaw, pitch, roll in degrees); for the box task the box as a camera-frame cuboid:
-    box_R (N, 3, 3), box_center (N, 3), box_size (N, 3)."""
+    box_R (N, 3, 3), box_center (N, 3), box_size (N, 3); for the detection task ``DET_BOXES`` of them
+    per frame: (N, DET_BOXES, 3, 3), (N, DET_BOXES, 3), (N, DET_BOXES, 3)."""
     images: np.ndarray
     depth: np.ndarray
     poses: np.ndarray
@@ -89,22 +96,27 @@ def render_set(seed_key: tuple[int, ...], n: int, tilt: float, task: str, cam: c
     H, W = cam.shape
     imgs, deps = np.zeros((n, H, W, 3), np.float32), np.zeros((n, H, W), np.float32)
     poses = np.zeros((n, 3))
-    boxes = [np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 3))] if task == "box" else None
+    det = task == "det"
+    m = (DET_BOXES,) if det else ()
+    boxes = [np.zeros((n, *m, 3, 3)), np.zeros((n, *m, 3)), np.zeros((n, *m, 3))] if task != "depth" else None
     for i in range(n):
         poses[i] = (rng.uniform(-YAW_RANGE, YAW_RANGE), rng.uniform(-tilt, tilt), rng.uniform(-tilt, tilt))
-        room = random_room(rng, target_yaw=poses[i, 0] if task == "box" else None)
+        room = random_room(rng, n_boxes=0 if det else None, target_yaw=poses[i, 0] if task == "box" else None)
+        if det:
+            boxes_in_view(rng, room, poses[i, 0], DET_BOXES)
         R = camera_rotation(*poses[i])
         if extra is not None:
             R = extra[i] @ R
         imgs[i], deps[i] = render(room, R, cam)
         if boxes is not None:
-            for b, v in zip(boxes, box_in_camera(room.boxes[0], R)):
-                b[i] = v
+            for j, box in enumerate(room.boxes if det else room.boxes[:1]):
+                for b, v in zip(boxes, box_in_camera(box, R)):
+                    b[(i, j) if det else i] = v
     return Frames(imgs, deps, poses, cam, *(boxes or (None, None, None)))
 
 
 TRAIN_KEY, TEST_KEY, ORACLE_KEY = 0, 1, 3
-TASK_ID = {"depth": 0, "box": 1}
+TASK_ID = {"depth": 0, "box": 1, "det": 2}
 
 
 def design_policy(seed: int | None = None, mirror: float = 0.0, p: float = P, aug: float = AUG,
@@ -137,18 +149,26 @@ def test_set(n: int, tilt: float, task: str, size: tuple[int, int] = NYU_CAMERA.
 @dataclass
 class Sample:
     """One training sample after augmentation: image (H, W, 3), depth (H, W), valid (H, W) bool and,
-    for the box task, the box centre (u, v, z) in pixels / metres and its rotation (3, 3)."""
+    for the box task, the box centre (u, v, z) in pixels / metres and its rotation (3, 3); for the
+    detection task (M, 3) centres, (M, 3, 3) rotations and (M, 3) sizes."""
     image: np.ndarray
     depth: np.ndarray
     valid: np.ndarray
     uvz: np.ndarray | None = None
     box_R: np.ndarray | None = None
+    box_size: np.ndarray | None = None
 
 
 def box_uvz(center: np.ndarray, cam: camrot.Camera = NYU_CAMERA) -> np.ndarray:
     """(3,) camera-frame centre -> (u, v, z)."""
     uv, z = cam.project(np.asarray(center, dtype=np.float64)[None])
     return np.array([uv[0, 0], uv[0, 1], z[0]])
+
+
+def boxes_uvz(centers: np.ndarray, cam: camrot.Camera = NYU_CAMERA) -> np.ndarray:
+    """(M, 3) camera-frame centres -> (M, 3) (u, v, z)."""
+    uv, z = cam.project(np.asarray(centers, dtype=np.float64))
+    return np.c_[uv, z]
 
 
 def shift2d_transform(cam: camrot.Camera, angle: float, pitch: float) -> camrot.CameraTransform:
@@ -185,6 +205,8 @@ class Augmenter:
     def __call__(self, f: Frames, i: int) -> Sample:
         img, dep, cam = f.images[i], f.depth[i], f.cam
         has_box = f.box_R is not None
+        multi = has_box and f.box_R.ndim == 4              # the detection task: several boxes a frame
+        pick = slice(None) if multi else None               # the policy takes (M, ...) cuboids
         if self.arm in ("2drot_shift", "3drot_approx"):
             if has_box:
                 raise ValueError(f"arm {self.arm!r} is a depth-task arm")
@@ -200,12 +222,15 @@ class Augmenter:
         if self.policy is not None:
             s = {"image": img, "K": cam.K, "depth": dep}
             if has_box:
-                s["cuboids"] = {"R": f.box_R[i][None], "center": f.box_center[i][None], "size": f.box_size[i][None]}
+                s["cuboids"] = {"R": f.box_R[i][pick], "center": f.box_center[i][pick], "size": f.box_size[i][pick]}
             out = self.policy(s)
             valid = out["valid_mask"] & (out["depth"] > 0)
             if not has_box:
                 return Sample(out["image"], out["depth"], valid)
             c = out["cuboids"]
+            if multi:
+                return Sample(out["image"], out["depth"], valid, boxes_uvz(c["center"], out["transform"].dst),
+                              c["R"], c["size"])
             return Sample(out["image"], out["depth"], valid, box_uvz(c["center"][0], out["transform"].dst),
                           c["R"][0])
         if self.rot2d is not None:
@@ -215,10 +240,17 @@ class Augmenter:
                 return Sample(res["img"], res["depth"], valid)
             # a 2D pipeline's labels: rotate the projected centre in the image, keep z, roll the box
             angle = res["rot2d_angle"]
+            if multi:
+                uvz = boxes_uvz(f.box_center[i], cam)
+                uvz[:, :2] = apply_homography(rot2d_matrix(angle, cam.width, cam.height), uvz[:, :2])[0]
+                return Sample(res["img"], res["depth"], valid, uvz, camera_rotation(roll=-angle) @ f.box_R[i],
+                              f.box_size[i])
             uvz = box_uvz(f.box_center[i], cam)
             uvz[:2] = apply_homography(rot2d_matrix(angle, cam.width, cam.height), uvz[None, :2])[0][0]
             return Sample(res["img"], res["depth"], valid, uvz, camera_rotation(roll=-angle) @ f.box_R[i])
         valid = dep > 0
         if not has_box:
             return Sample(img, dep, valid)
+        if multi:
+            return Sample(img, dep, valid, boxes_uvz(f.box_center[i], cam), f.box_R[i], f.box_size[i])
         return Sample(img, dep, valid, box_uvz(f.box_center[i], cam), f.box_R[i])

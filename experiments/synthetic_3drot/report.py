@@ -15,9 +15,10 @@ import numpy as np
 
 from .data import ARMS, LABELS
 
-#: the headline metric of each task (lower is better for all of them except a1 and 5GRAV)
-METRICS = {"depth": ("abs_rel", "rmse", "a1"), "box": ("TRANS", "GRAV", "5GRAV")}
-HEADLINE = {"depth": "abs_rel", "box": "TRANS"}
+#: the headline metric of each task (lower is better for all of them except a1, 5GRAV, AP3D and AP3D@25)
+METRICS = {"depth": ("abs_rel", "rmse", "a1"), "box": ("TRANS", "GRAV", "5GRAV"),
+           "det": ("AP3D", "AP3D@25", "TRANS", "HEAD")}
+HEADLINE = {"depth": "abs_rel", "box": "TRANS", "det": "AP3D"}
 TRAIN_TILT = 2.0
 #: Student t quantiles t(0.975, df) for df = 1..30 (the 95 % two-sided interval; scipy is not a dependency)
 T975 = (12.706205, 4.302653, 3.182446, 2.776445, 2.570582, 2.446912, 2.364624, 2.306004, 2.262157, 2.228139,
@@ -282,7 +283,7 @@ def readme_paragraph(runs: list[dict]) -> str:
 def summary(runs: list[dict]) -> str:
     """All tables of all tasks present, as markdown."""
     parts = []
-    for task in ("depth", "box"):
+    for task in ("depth", "box", "det"):
         if _task(runs, task):
             parts += [f"### {task}", "", table(runs, task), "",
                       "Paired change against the base, mean over seeds with the 95 % t-interval and the number of "

@@ -97,6 +97,25 @@ def _box_in_view(rng: np.random.Generator, room: Room, yaw: float) -> Box:
     return _box(rng, room, x, z)
 
 
+def boxes_in_view(rng: np.random.Generator, room: Room, yaw: float, n: int, spread: float = 24.0,
+                  max_down: float = 18.0) -> None:
+    """Add ``n`` non-overlapping boxes to ``room`` in front of a camera with that yaw (degrees): azimuth
+    U(yaw +- spread), 2-6 m away, centres at most ``max_down`` degrees below the horizon (in view of a level
+    NYU camera), footprints (circles of the half-diagonal) disjoint (the detection task)."""
+    placed: list[Box] = []
+    while len(placed) < n:
+        az, dist = np.radians(yaw + rng.uniform(-spread, spread)), rng.uniform(2.0, 6.0)
+        b = _box(rng, room, dist * np.sin(az), dist * np.cos(az))
+        r = np.hypot(b.size[0], b.size[2]) / 2
+        if np.degrees(np.arctan2(b.center[1], dist)) <= max_down and all(np.hypot(*(b.center - o.center)[[0, 2]]) > r + np.hypot(o.size[0], o.size[2]) / 2 + 0.1 for o in placed):
+            placed.append(b)
+    for b in placed:
+        r = np.hypot(b.size[0], b.size[2]) / 2 + 0.3
+        room.lo[0], room.hi[0] = min(room.lo[0], b.center[0] - r), max(room.hi[0], b.center[0] + r)
+        room.lo[2], room.hi[2] = min(room.lo[2], b.center[2] - r), max(room.hi[2], b.center[2] + r)
+    room.boxes.extend(placed)
+
+
 def _stripes(s: np.ndarray, period: float) -> np.ndarray:
     return 0.75 + 0.25 * np.sign(np.sin(2 * np.pi * s / period))
 

@@ -24,6 +24,8 @@ import torch
 from camrot.metrics import evaluate_depth, gravity_error, trans_error
 
 from .data import Augmenter, Frames, Sample, box_uvz, camera, test_set, train_set
+from .detection import DetNet, evaluate_det, targets
+from .detection import loss as det_loss
 from .models import BoxNet, TinyUNet, rotation_from_6d
 MAX_DEPTH = 10.0
 
@@ -51,7 +53,7 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         if not self.width and not self.height:
-            w, h = (32, 24) if self.task == "depth" else (64, 48)
+            w, h = (32, 24) if self.task == "depth" else (64, 48)          # box, det: 64 x 48
             object.__setattr__(self, "width", w)
             object.__setattr__(self, "height", h)
 
@@ -126,6 +128,10 @@ def _loss(task: str, model: torch.nn.Module, samples: list[Sample], cam) -> torc
     if task == "depth":
         target, valid = _log_depth(samples)
         return (out[:, 0] - target).abs()[valid].mean()          # L1 on log depth over valid pixels
+    if task == "det":
+        t = [targets(s.uvz, s.box_R, s.box_size, out.shape[2:]) for s in samples]
+        heat, reg, mask = (torch.from_numpy(np.stack(x)) for x in zip(*t))
+        return det_loss(out, heat, reg, mask)
     return (out - _box_targets(samples, cam)).abs().mean()
 
 
@@ -140,10 +146,14 @@ def _predict(model: torch.nn.Module, f: Frames, chunk: int = 200) -> np.ndarray:
 
 
 def evaluate(task: str, model: torch.nn.Module, f: Frames) -> dict[str, float]:
-    """Depth: ``camrot.metrics.evaluate_depth`` (max depth 10 m). Box: TRANS (cm), GRAV (deg), 5GRAV (%)."""
+    """Depth: ``camrot.metrics.evaluate_depth`` (max depth 10 m). Box: TRANS (cm), GRAV (deg), 5GRAV (%).
+    Detection: AP3D, AP3D@25 (%), TRANS (cm), HEAD (deg) (``detection.evaluate_det``)."""
     out = _predict(model, f)
     if task == "depth":
         return evaluate_depth(f.depth, np.exp(out[:, 0]), max_depth=MAX_DEPTH)
+    if task == "det":
+        assert f.box_R is not None and f.box_center is not None and f.box_size is not None
+        return evaluate_det(out, f.box_R, f.box_center, f.box_size, f.cam)
     uv = out[:, :2] * np.array([f.cam.width, f.cam.height])
     centre = f.cam.unproject(uv, np.exp(out[:, 2]))
     R = rotation_from_6d(torch.from_numpy(out[:, 3:])).numpy()
@@ -157,8 +167,8 @@ def evaluate(task: str, model: torch.nn.Module, f: Frames) -> dict[str, float]:
 def run(cfg: RunConfig, progress: Callable[[int, float], None] | None = None) -> RunResult:
     """Train ``cfg`` from scratch and evaluate it at every test tilt. ``progress(iteration, loss)``
     is called every ``cfg.log_every`` iterations."""
-    if cfg.task == "box" and cfg.size != (64, 48):
-        raise ValueError(f"the box task's network needs width=64, height=48, got {cfg.size}")
+    if cfg.task in ("box", "det") and cfg.size != (64, 48):
+        raise ValueError(f"the {cfg.task} task's network needs width=64, height=48, got {cfg.size}")
     cpu0 = time.process_time()
     torch.set_num_threads(1)
     torch.use_deterministic_algorithms(True)
@@ -166,7 +176,7 @@ def run(cfg: RunConfig, progress: Callable[[int, float], None] | None = None) ->
     train = train_set(cfg.seed, cfg.n_train, cfg.train_tilt, cfg.task, cfg.size, oracle=cfg.arm == "oracle",
                       p=cfg.p, aug=cfg.aug, aug_yaw=cfg.aug_yaw)
     cam = camera(*cfg.size)
-    model = (TinyUNet() if cfg.task == "depth" else BoxNet()).to(memory_format=torch.channels_last)
+    model = {"depth": TinyUNet, "box": BoxNet, "det": DetNet}[cfg.task]().to(memory_format=torch.channels_last)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.iters, pct_start=0.1)
     order = np.random.default_rng(np.random.SeedSequence([2, cfg.seed]))
