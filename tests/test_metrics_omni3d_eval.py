@@ -69,6 +69,14 @@ def make_case(seed, n_img, n_gt, n_det, score_levels):
     return {"images": [{"id": i} for i in range(n_img)], "categories": CATS, "annotations": anns}, preds
 
 
+def _all_corners(b):
+    """Corners of every entry: as given, else built from the pose (the evaluator fits those from the pose)."""
+    c = b.corners.copy()
+    todo = ~b.given
+    c[todo] = cuboid_corners(b.R[todo], b.center[todo], b.dims[todo][:, [2, 1, 0]])
+    return c
+
+
 def reference(gt, preds, thr=IOU_THRESHOLDS_3D, max_dets=100):
     """Per-image evaluation: match_image per (image, category, bin), accumulate per (category, bin)."""
     from camrot.metrics.omni3d_eval import _boxes, _depths
@@ -77,6 +85,7 @@ def reference(gt, preds, thr=IOU_THRESHOLDS_3D, max_dets=100):
     gb = _boxes(anns, ("bbox3D_cam", "bbox3D"), ("R_cam", "pose"))
     pb = _boxes(preds, ("bbox3D", "bbox3D_cam"), ("pose", "R_cam"))
     gd, pd = _depths(anns, gb), _depths(preds, pb)
+    gc, pc = _all_corners(gb), _all_corners(pb)
     groups = defaultdict(lambda: ([], []))
     for j, a in enumerate(anns):
         groups[(a["image_id"], id2name[a["category_id"]])][1].append(j)
@@ -85,7 +94,7 @@ def reference(gt, preds, thr=IOU_THRESHOLDS_3D, max_dets=100):
     evals = defaultdict(list)
     matches = []
     for (_img, cat), (pi, gj) in groups.items():
-        ious = iou3d(pb.corners[pi], gb.corners[gj]) if pi and gj else np.zeros((len(pi), len(gj)))
+        ious = iou3d(pc[pi], gc[gj]) if pi and gj else np.zeros((len(pi), len(gj)))
         gig = [bool(anns[j].get("ignore3D", False)) for j in gj]
         for bname, rng in DEPTH_BINS.items():
             evals[(cat, bname)].append(match_image(ious, [preds[i]["score"] for i in pi], gig, gd[gj], pd[pi],

@@ -27,7 +27,7 @@ from ..geometry.checks import flag, real_array
 from ..geometry.mirrors import CORNER_SIGNS
 
 __all__ = ["iou3d", "intersection_volume", "box_volume", "fit_boxes", "iou3d_bruteforce", "Fitted", "fitted",
-           "pair_intersections", "iou_from_volumes"]
+           "fitted_pose", "pair_intersections", "iou_from_volumes"]
 
 #: Tolerance on the parallelepiped fit of the 8 corners: residual / largest edge (or 16 ulps of the
 #: input dtype at its largest coordinate, whichever is larger, for float32 input far from the origin).
@@ -96,14 +96,16 @@ def _corner_offsets(E: np.ndarray) -> np.ndarray:
     return np.swapaxes((E.reshape(-1, 3) @ _CORNER_SIGNS_T).reshape(len(E), 3, 8), 1, 2)
 
 
-def _fit(corners: Any, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`fit_boxes` -> (center, E, volume (N,), circumradius (N,))."""
+def _fit(corners: Any, name: str, ids: np.ndarray | None = None
+         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`fit_boxes` -> (center, E, volume (N,), circumradius (N,)); errors name box ``ids[k]``
+    (default k)."""
     c = real_array(name, corners, finite=False)
     if c.ndim != 3 or c.shape[1:] != (8, 3):
         raise ValueError(f"{name} must have shape (N, 8, 3), got {c.shape}")
     if not np.isfinite(c).all():
         bad = np.flatnonzero(~np.isfinite(c).all(axis=(1, 2)))
-        raise ValueError(f"{name}: boxes {bad[:10].tolist()} have non-finite corners")
+        raise ValueError(f"{name}: boxes {_named(bad, ids)} have non-finite corners")
     N = len(c)
     center = c.mean(axis=1)
     cT = np.swapaxes(c, 1, 2).reshape(-1, 8)             # (3N, 8): one row per box and coordinate
@@ -122,9 +124,23 @@ def _fit(corners: Any, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
     bad = np.flatnonzero(~(resid <= tol))
     if len(bad):
         raise ValueError(
-            f"{name}: boxes {bad[:10].tolist()} do not form a cuboid in Omni3D/pytorch3d corner order "
+            f"{name}: boxes {_named(bad, ids)} do not form a cuboid in Omni3D/pytorch3d corner order "
             f"(fit residual {resid[bad[0]]:.3g} vs largest edge {scale[bad[0]]:.3g}); "
             "expected v0(-,-,-) v1(+,-,-) v2(+,+,-) v3(-,+,-) v4(-,-,+) v5(+,-,+) v6(+,+,+) v7(-,+,+)")
+    vol, radius = _volume_radius(E, half, scale, name, ids)
+    return center, E, vol, radius
+
+
+def _named(bad: np.ndarray, ids: np.ndarray | None) -> list[int]:
+    """The first 10 of the boxes ``bad`` (positions), as ``ids`` numbers them."""
+    return (bad[:10] if ids is None else np.asarray(ids)[bad[:10]]).tolist()
+
+
+def _volume_radius(E: np.ndarray, half: np.ndarray, scale: np.ndarray, name: str, ids: np.ndarray | None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Volume and circumradius (N,) of boxes E (N, 3, 3) with corner offsets ``half`` (3N, 8) and
+    largest edge ``scale`` (N,); raise for a degenerate box."""
+    N = len(E)
     vol = np.abs(np.linalg.det(E))
     # thickness along axis j = volume / area of the face spanned by the other two edges
     areas = np.stack([np.linalg.norm(np.cross(E[:, :, (j + 1) % 3], E[:, :, (j + 2) % 3]), axis=-1)
@@ -133,10 +149,10 @@ def _fit(corners: Any, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
         thick = np.where(areas > 0, vol[:, None] / np.where(areas > 0, areas, 1.0), 0.0).min(axis=1)
     bad = np.flatnonzero(~(thick > THICKNESS_RTOL * scale))
     if len(bad):
-        raise ValueError(f"{name}: boxes {bad[:10].tolist()} are degenerate (zero volume: smallest thickness "
+        raise ValueError(f"{name}: boxes {_named(bad, ids)} are degenerate (zero volume: smallest thickness "
                          f"{thick[bad[0]]:.3g} for largest edge {scale[bad[0]]:.3g})")
     radius = np.sqrt((half * half).reshape(N, 3, 8).sum(axis=1).max(axis=1))
-    return center, E, vol, radius
+    return vol, radius
 
 
 def fit_boxes(corners: Any, name: str = "corners") -> tuple[np.ndarray, np.ndarray]:
@@ -154,11 +170,6 @@ def box_volume(corners: Any) -> np.ndarray:
     """Volumes (N,) of (N, 8, 3) boxes (Omni3D corner order)."""
     _, E = fit_boxes(corners)
     return np.abs(np.linalg.det(E))
-
-
-#: Face incidence of the edges among faces 0..n-1, (m, n) each (first face, second face), by n.
-_INCIDENCE = {n: (np.eye(n)[_EDGE_FIRST[:n * (n - 1) // 2]], np.eye(n)[_EDGE_SECOND[:n * (n - 1) // 2]])
-              for n in range(6, 12)}
 
 
 def _clip_volume(cb: np.ndarray, EB: np.ndarray, band: float = _TOL) -> tuple[np.ndarray, np.ndarray]:
@@ -184,14 +195,18 @@ def _clip_volume(cb: np.ndarray, EB: np.ndarray, band: float = _TOL) -> tuple[np
 
     # edges, coordinate-major: Ea/Eb (3, P, 66) start/end points; unused edges sit at the origin
     corners = cb[:, None, :] + 0.5 * _corner_offsets(EB)   # (P, 8, 3); each vertex once, so shared ends are equal
-    ends = corners[:, _BOX_EDGE_CORNERS]                 # (P, 12, 2, 3)
-    flip = np.linalg.det(EB) < 0                         # mirrored corner order: reverse orientation
-    start = np.where(flip[:, None, None], ends[:, :, 1], ends[:, :, 0])
-    stop = np.where(flip[:, None, None], ends[:, :, 0], ends[:, :, 1])
+    cT = np.moveaxis(corners, -1, 0)                     # (3, P, 8) view
     Ea = np.zeros((3, P, 66))
     Eb = np.zeros((3, P, 66))
-    Ea[:, :, _BOX_EDGE_IDX] = np.moveaxis(start, -1, 0)
-    Eb[:, :, _BOX_EDGE_IDX] = np.moveaxis(stop, -1, 0)
+    Ea[:, :, _BOX_EDGE_IDX] = cT[:, :, _BOX_EDGE_CORNERS[:, 0]]
+    Eb[:, :, _BOX_EDGE_IDX] = cT[:, :, _BOX_EDGE_CORNERS[:, 1]]
+    e0, e1, e2 = EB[:, :, 0], EB[:, :, 1], EB[:, :, 2]
+    triple = (e0[:, 0] * (e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]) + e0[:, 1] * (e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2])
+              + e0[:, 2] * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]))
+    flip = np.flatnonzero(triple < 0)                    # mirrored corner order: reverse orientation
+    if len(flip):
+        Ea[:, flip], Eb[:, flip] = Eb[:, flip], Ea[:, flip]
+    Ea2, Eb2 = Ea.reshape(3, -1), Eb.reshape(3, -1)      # flat (pair, slot) views for the gathers
     Q = np.zeros((3, P, 12))                             # a point on each face's plane
     normals = np.swapaxes((EB.reshape(-1, 3) @ _FACE_NORMAL_SIGNS.T).reshape(P, 3, 6), 1, 2)  # E @ n_f (P, 6, 3)
     Q[:, :, :6] = np.moveaxis(cb[:, None, :] + 0.5 * normals, -1, 0)
@@ -201,40 +216,39 @@ def _clip_volume(cb: np.ndarray, EB: np.ndarray, band: float = _TOL) -> tuple[np
         if not need[:, k].any():
             continue
         m = n * (n - 1) // 2                             # edges among faces 0..n-1
-        a = Ea[:, :, :m]                                 # views
-        b = Eb[:, :, :m]
-        da = a[i] * sg
+        da = Ea[i, :, :m] * sg
         da -= 0.5                                        # signed distance, > 0 outside
-        db = b[i] * sg
+        db = Eb[i, :, :m] * sg
         db -= 0.5
         ina = da <= band
         inb = db <= band
-        exit_m = ina > inb                               # a in, b out: the first face exits, the second enters
-        entry_m = inb > ina                              # a out, b in: the first face enters, the second exits
-        F1, F2 = _INCIDENCE[n]
-        ef, nf = exit_m.astype(np.float64), entry_m.astype(np.float64)
-        n_exit = ef @ F1 + nf @ F2                       # (P, n) exits per face
-        n_entry = nf @ F1 + ef @ F2
-        ok &= ((n_exit <= 1) & (n_exit == n_entry)).all(axis=1)
-        xe = Ea[:, :, m:m + n]                           # new edges (f, cap n), still zero: exit -> entry for f
-        ye = Eb[:, :, m:m + n]
-        pp, ee = np.nonzero(exit_m)
+        pp, ee = np.nonzero(ina > inb)                   # exits: a in, b out: the first face exits, the second enters
+        qq, ff = np.nonzero(inb > ina)                   # entries: a out, b in: the first face enters, the second exits
+        # per face: at most one exit, and as many entries as exits
+        fx1, fx2 = pp * n + _EDGE_FIRST[ee], pp * n + _EDGE_SECOND[ee]
+        fn1, fn2 = qq * n + _EDGE_FIRST[ff], qq * n + _EDGE_SECOND[ff]
+        n_exit = np.bincount(np.concatenate([fx1, fn2]), minlength=P * n)
+        n_entry = np.bincount(np.concatenate([fn1, fx2]), minlength=P * n)
+        ok &= ~((n_exit > 1) | (n_exit != n_entry)).reshape(P, n).any(axis=1)
+        # new edges (f, cap n), still zero, at slots m + f: exit -> entry for f
+        at = pp * 66 + ee
         d0 = np.minimum(da[pp, ee], 0.0)
         d1 = db[pp, ee]
-        X = (d1 * a[:, pp, ee] - d0 * b[:, pp, ee]) / (d1 - d0)
-        b[:, pp, ee] = X
-        xe[:, pp, _EDGE_FIRST[ee]] = X
-        ye[:, pp, _EDGE_SECOND[ee]] = X
-        pp, ee = np.nonzero(entry_m)
-        d0 = da[pp, ee]
-        d1 = np.minimum(db[pp, ee], 0.0)
-        X = (d1 * a[:, pp, ee] - d0 * b[:, pp, ee]) / (d1 - d0)
-        a[:, pp, ee] = X
-        ye[:, pp, _EDGE_FIRST[ee]] = X
-        xe[:, pp, _EDGE_SECOND[ee]] = X
-        both_out = ~(ina | inb)
-        np.copyto(a, 0.0, where=both_out[None])          # edges wholly outside collapse to the origin
-        np.copyto(b, 0.0, where=both_out[None])
+        X = (d1 * Ea2[:, at] - d0 * Eb2[:, at]) / (d1 - d0)
+        Eb2[:, at] = X
+        Ea2[:, fx1 + pp * (66 - n) + m] = X
+        Eb2[:, fx2 + pp * (66 - n) + m] = X
+        at = qq * 66 + ff
+        d0 = da[qq, ff]
+        d1 = np.minimum(db[qq, ff], 0.0)
+        X = (d1 * Ea2[:, at] - d0 * Eb2[:, at]) / (d1 - d0)
+        Ea2[:, at] = X
+        Eb2[:, fn1 + qq * (66 - n) + m] = X
+        Ea2[:, fn2 + qq * (66 - n) + m] = X
+        ro, eo = np.nonzero(~(ina | inb))                # edges wholly outside collapse to the origin
+        at = ro * 66 + eo
+        Ea2[:, at] = 0.0
+        Eb2[:, at] = 0.0
         Q[i, :, n] = 0.5 * sg
         n += 1
 
@@ -248,13 +262,10 @@ def _clip_volume(cb: np.ndarray, EB: np.ndarray, band: float = _TOL) -> tuple[np
     return np.maximum(vol, 0.0), ok
 
 
-def _pair_volumes(ca: np.ndarray, EA: np.ndarray, cb: np.ndarray, EB: np.ndarray,
-                  chunk: int = 512) -> np.ndarray:
-    """Intersection volume / vol(A) for aligned pairs (P,) after the affine map to A's frame."""
+def _frame_tests(ca: np.ndarray, EA: np.ndarray, cb: np.ndarray, EB: np.ndarray) -> tuple[np.ndarray, ...]:
+    """B in A's unit-cube frame and the exact rejection tests, per pair: (cbu (P, 3), EBu (P, 3, 3),
+    vol(B) / vol(A), B's half extent along the cube axes (P, 3), separated, B in A, A in B)."""
     P = len(ca)
-    res = np.zeros(P)
-    if P == 0:
-        return res
     EAinv = np.linalg.inv(EA)
     cbu = np.einsum("pij,pj->pi", EAinv, cb - ca)        # B's centre in A's unit-cube frame
     EBu = EAinv @ EB                                     # B's edges in that frame
@@ -280,6 +291,20 @@ def _pair_volumes(ca: np.ndarray, EA: np.ndarray, cb: np.ndarray, EB: np.ndarray
     ha = 0.5 * np.abs(EBinv).sum(axis=2)                 # cube's half extent in B's unit frame
     cau = np.einsum("pij,pj->pi", EBinv, -cbu)
     a_in_b = (np.abs(cau) + ha <= 0.5 + _TOL).all(axis=1)
+    return cbu, EBu, volB, hb, sep, b_in_a, a_in_b
+
+
+def _pair_volumes(ca: np.ndarray, EA: np.ndarray, cb: np.ndarray, EB: np.ndarray,
+                  chunk: int = 512, block: int = 8192) -> np.ndarray:
+    """Intersection volume / vol(A) for aligned pairs (P,) after the affine map to A's frame
+    (the frame and rejection tests ``block`` pairs at a time, so that their arrays stay in cache)."""
+    P = len(ca)
+    res = np.zeros(P)
+    if P == 0:
+        return res
+    parts = [_frame_tests(ca[s:s + block], EA[s:s + block], cb[s:s + block], EB[s:s + block])
+             for s in range(0, P, block)]
+    cbu, EBu, volB, hb, sep, b_in_a, a_in_b = (np.concatenate(x) for x in zip(*parts))
     res[b_in_a] = volB[b_in_a]
     res[a_in_b & ~b_in_a] = 1.0
     todo = np.flatnonzero(~sep & ~b_in_a & ~a_in_b)
@@ -311,10 +336,28 @@ class Fitted(NamedTuple):
     radius: np.ndarray
 
 
-def fitted(corners: Any, name: str = "corners") -> Fitted:
+def fitted(corners: Any, name: str = "corners", ids: np.ndarray | None = None) -> Fitted:
     """Fit (N, 8, 3) corners once (:func:`fit_boxes`, same checks and errors) for
-    :func:`pair_intersections`, with each box's volume and circumradius."""
-    return Fitted(*_fit(corners, name))
+    :func:`pair_intersections`, with each box's volume and circumradius. Errors name box
+    ``ids[k]`` (default k)."""
+    return Fitted(*_fit(corners, name, ids))
+
+
+def fitted_pose(R: np.ndarray, center: np.ndarray, size: np.ndarray, name: str = "boxes",
+                ids: np.ndarray | None = None) -> Fitted:
+    """:func:`fitted` for boxes given as poses, without building corners: the box with corners
+    ``center + R @ (CORNER_SIGNS[i] * size / 2)`` has E = R diag(size). R (N, 3, 3), center (N, 3)
+    and size (N, 3) are float64 (R need not be orthonormal); non-finite or degenerate boxes raise."""
+    N = len(R)
+    fin = np.isfinite(R).all(axis=(1, 2)) & np.isfinite(center).all(axis=1) & np.isfinite(size).all(axis=1)
+    if not fin.all():
+        raise ValueError(f"{name}: boxes {_named(np.flatnonzero(~fin), ids)} have a non-finite pose, center or size")
+    E = R * size[:, None, :]
+    if N == 0:
+        return Fitted(center, E, np.zeros(0), np.zeros(0))
+    half = 0.5 * (E.reshape(-1, 3) @ _CORNER_SIGNS_T)
+    scale = np.linalg.norm(E, axis=1).max(axis=1)
+    return Fitted(center, E, *_volume_radius(E, half, scale, name, ids))
 
 
 def pair_intersections(a: Fitted, b: Fitted, ia: np.ndarray, ib: np.ndarray) -> np.ndarray:

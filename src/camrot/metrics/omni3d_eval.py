@@ -28,9 +28,9 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..geometry.checks import real_array, real_number, whole_number
-from ..geometry.cuboids import cuboid_corners, omni3d_extent, pose_from_corners
+from ..geometry.cuboids import omni3d_extent, pose_from_corners
 from .ap import DEPTH_BINS, IOU_THRESHOLDS_3D, ImageEval, accumulate, average_precision
-from .iou3d import fitted, iou3d, iou_from_volumes, pair_intersections
+from .iou3d import Fitted, fitted, fitted_pose, iou_from_volumes, pair_intersections
 from .pose import OMNI3D, AxisConvention, pose_errors, summarize_pose_errors
 
 __all__ = ["evaluate_omni3d", "format_table", "load_json"]
@@ -44,11 +44,13 @@ def load_json(path_or_obj: Any) -> Any:
 
 
 class _Boxes(NamedTuple):
-    """Boxes of N entries as arrays: corners (N, 8, 3), R (N, 3, 3), center (N, 3), dims [W, H, L] (N, 3)."""
+    """Boxes of N entries as arrays: corners (N, 8, 3) (where ``given``, else zeros), R (N, 3, 3),
+    center (N, 3), dims [W, H, L] (N, 3); ``given`` (N,) marks the entries given by corners."""
     corners: np.ndarray
     R: np.ndarray
     center: np.ndarray
     dims: np.ndarray
+    given: np.ndarray
 
 
 def _first(entries: list[dict[str, Any]], keys: tuple[str, ...]) -> list[Any]:
@@ -99,8 +101,8 @@ def _stack(values: list[Any], shape: tuple[int, ...], entries: list[dict[str, An
 
 def _boxes(entries: list[dict[str, Any]], corner_keys: tuple[str, ...], rot_keys: tuple[str, ...]) -> _Boxes:
     """Boxes of ``entries`` (the corners, or center_cam + dimensions + rotation, each converted in one
-    vectorised call per form; corners of entries given in pose form are built, the pose of entries
-    given only by corners is read from them)."""
+    vectorised call per form; the pose of entries given only by corners is read from them; entries
+    given only in pose form get no corners: :func:`_fitted` fits them from the pose)."""
     n = len(entries)
     corners = _first(entries, corner_keys)
     rots = _first(entries, rot_keys)
@@ -109,7 +111,7 @@ def _boxes(entries: list[dict[str, Any]], corner_keys: tuple[str, ...], rot_keys
     pose_form = np.fromiter(map(lambda r, c, w: r is not None and c is not None and w is not None, rots, centers, dims),
                             bool, n)
     has_c = np.fromiter(map(lambda c: c is not None, corners), bool, n)
-    out = _Boxes(np.zeros((n, 8, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 3)))
+    out = _Boxes(np.zeros((n, 8, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 3)), has_c)
     bad = np.flatnonzero(~pose_form & ~has_c)
     if len(bad):
         raise ValueError(f"{_label(entries[bad[0]])} has no 3D box: needs one of {list(corner_keys)} or "
@@ -136,10 +138,29 @@ def _boxes(entries: list[dict[str, Any]], corner_keys: tuple[str, ...], rot_keys
     if len(only_c):
         R, center, extent = pose_from_corners(out.corners[only_c])
         out.R[only_c], out.center[only_c], out.dims[only_c] = R, center, extent[:, [2, 1, 0]]
-    todo = np.flatnonzero(pose_form & ~has_c)
-    if len(todo):
-        out.corners[todo] = cuboid_corners(out.R[todo], out.center[todo], omni3d_extent(out.dims[todo]))
     return out
+
+
+def _fitted(boxes: _Boxes, who: str, idx: np.ndarray | None = None) -> Fitted:
+    """The boxes ``idx`` (default all) fitted for :func:`pair_intersections`: from their corners where
+    given, else straight from the pose (E = R diag(size), the box whose corners the pose defines)."""
+    sel = np.arange(len(boxes.given)) if idx is None else idx
+    given = boxes.given[sel]
+    if given.all():
+        return fitted(boxes.corners if idx is None else boxes.corners[sel], f"{who} corners", sel)
+    if not given.any():
+        R, c, d = (boxes.R, boxes.center, boxes.dims) if idx is None else (boxes.R[sel], boxes.center[sel],
+                                                                             boxes.dims[sel])
+        return fitted_pose(R, c, omni3d_extent(d), f"{who} boxes", sel)
+    ic, ip = sel[given], sel[~given]
+    fc = fitted(boxes.corners[ic], f"{who} corners", ic)
+    fp = fitted_pose(boxes.R[ip], boxes.center[ip], omni3d_extent(boxes.dims[ip]), f"{who} boxes", ip)
+    parts = []
+    for a, b in zip(fc, fp):
+        x = np.empty((len(sel),) + a.shape[1:])
+        x[given], x[~given] = a, b
+        parts.append(x)
+    return Fitted(*parts)
 
 
 def _depths(entries: list[dict[str, Any]], boxes: _Boxes) -> np.ndarray:
@@ -217,11 +238,17 @@ def _scores(preds: list[dict[str, Any]]) -> np.ndarray:
 _MISSING = object()
 
 
-def _pair_ious(pc: np.ndarray, gc: np.ndarray, pair_p: np.ndarray, pair_g: np.ndarray) -> np.ndarray:
-    """IoU3D of the pairs (pc[pair_p[i]], gc[pair_g[i]]) -> (P,); each box is fitted once."""
+def _pair_ious(pb: _Boxes, gb: _Boxes, pair_p: np.ndarray, pair_g: np.ndarray, subset: bool = False) -> np.ndarray:
+    """IoU3D of the pairs (pb[pair_p[i]], gb[pair_g[i]]) -> (P,); each box is fitted once (all boxes,
+    or with ``subset`` only those in a pair)."""
     if not len(pair_p):
         return np.zeros(0)
-    fp, fg = fitted(pc, "prediction corners"), fitted(gc, "gt corners")
+    if subset:
+        up, pair_p = np.unique(pair_p, return_inverse=True)
+        ug, pair_g = np.unique(pair_g, return_inverse=True)
+        fp, fg = _fitted(pb, "prediction", up), _fitted(gb, "gt", ug)
+    else:
+        fp, fg = _fitted(pb, "prediction"), _fitted(gb, "gt")
     inter = pair_intersections(fp, fg, pair_p, pair_g)
     return iou_from_volumes(inter, fp.volume[pair_p], fg.volume[pair_g])
 
@@ -340,7 +367,7 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
     pair_p = np.repeat(p_order, rows_len)
     within = np.arange(n_pairs) - np.repeat(row_start[p_order], rows_len)
     pair_g = g_order[np.repeat(g_start[pgrp[p_order]], rows_len) + within]
-    flat = _pair_ious(pboxes.corners, gboxes.corners, pair_p, pair_g)
+    flat = _pair_ious(pboxes, gboxes, pair_p, pair_g)
 
     # detections per group by score (stable), at most max_dets; groups in order
     det = np.lexsort((np.arange(len(preds)), -scores, pgrp))
@@ -451,7 +478,7 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
         if pair_iou_of:
             pair_iou = np.array([pair_iou_of[m] for m in matches])
         else:
-            pair_iou = iou3d(pboxes.corners[mi], gboxes.corners[mj], aligned=True)
+            pair_iou = _pair_ious(pboxes, gboxes, mi, mj, subset=True)
     else:
         errs = {k: np.zeros(0) for k in ("trans_cm", "rot_deg", "rot_sym_deg", "size_cm", "grav_deg", "head_deg")}
         pair_iou = np.zeros(0)
