@@ -141,17 +141,19 @@ def accumulate(evals: Sequence[ImageEval], recall_thresholds: np.ndarray = RECAL
     if not (scores[1:] <= scores[:-1]).all():          # not yet in score order (stable: ties keep their order)
         inds = np.argsort(-scores, kind="mergesort")
         dtm, dti = dtm[:, inds], dti[:, inds]
-    # counts as float64 directly: exact (integers far below 2**53)
-    tps = np.cumsum(dtm & ~dti, axis=1, dtype=np.float64)
-    fps = np.cumsum(~dtm & ~dti, axis=1, dtype=np.float64)
+    # integer counts, then float64: exact (integers far below 2**53), and faster than a float cumsum
+    tps = np.cumsum(dtm & ~dti, axis=1, dtype=np.int64).astype(np.float64)
+    fps = np.cumsum(~(dtm | dti), axis=1, dtype=np.int64).astype(np.float64)
     precision = np.zeros((T, R))
     recall = np.zeros(T)
+    if tps.shape[1] == 0:
+        return precision, recall
+    rcs = tps / npig
+    prs = tps / (tps + fps + np.spacing(1))
+    recall[:] = rcs[:, -1]
     for t in range(T):
-        tp, fp = tps[t], fps[t]
-        rc = tp / npig
-        pr = tp / (tp + fp + np.spacing(1))
-        recall[t] = rc[-1] if len(rc) else 0.0
-        pr = np.maximum.accumulate(pr[::-1])[::-1] if len(pr) else pr    # non-increasing envelope
+        rc = rcs[t]
+        pr = np.maximum.accumulate(prs[t, ::-1])[::-1]    # non-increasing envelope
         idx = np.searchsorted(rc, recall_thresholds, side="left")
         ok = idx < len(pr)
         precision[t, ok] = pr[idx[ok]]
