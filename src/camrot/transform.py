@@ -67,6 +67,9 @@ def _check_real(name: str, a: Any) -> None:
 
 def _check_fill(fill: Any, a: np.ndarray) -> None:
     """``fill``: a real number (finite for integer data) or one per channel of ``a``; else an error naming it."""
+    t = type(fill)
+    if (t is int and -2**63 <= fill < 2**63) or (t is float and (a.dtype.kind == "f" or math.isfinite(fill))):
+        return  # the common scalar fills, as the checks below find them
     if fill is None or isinstance(fill, (str, bytes)):
         raise TypeError(f"fill must be a number (or one per channel), got {type(fill).__name__} {fill!r}")
     f = np.asarray(fill)
@@ -272,7 +275,15 @@ class CameraTransform:
         if self._flip is not None:
             check_interpolation(interpolation)
             return np.ascontiguousarray(np.flip(a, self._flip)) if self._flip else a.copy()
-        return cvb.warp(a, self.H, self.H_inv, self.dst_size, interpolation, fill)
+        return cvb.warp(a, self.H, self.H_inv, self.dst_size, interpolation, fill, self._behind)
+
+    @cached_property
+    def _behind(self) -> np.ndarray | None:
+        """:func:`~camrot.backends.opencv.behind_mask` of the canvas (read-only), once per transform."""
+        m = cvb.behind_mask(self.H_inv, *self.dst_size)
+        if m is not None:
+            m.setflags(write=False)
+        return m
 
     @cached_property
     def _band(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -329,7 +340,7 @@ class CameraTransform:
         if integer:
             info = np.iinfo(a.dtype)
             out = np.clip(np.rint(out), info.min, info.max).astype(a.dtype)
-        behind = cvb.behind_mask(self.H_inv, *self.dst_size)
+        behind = self._behind
         if behind is not None:
             out[behind] = fill
         return out
@@ -384,7 +395,8 @@ class CameraTransform:
         """Bool (H', W'): destination pixels that see the source image (nearest source pixel exists, ray in front)."""
         if self._flip is not None:
             return np.ones((self.dst.height, self.dst.width), bool)
-        return cvb.footprint_mask(self.H, self.H_inv, (self.src.width, self.src.height), self.dst_size)
+        return cvb.footprint_mask(self.H, self.H_inv, (self.src.width, self.src.height), self.dst_size,
+                                  behind=self._behind)
 
     # -- sparse targets -----------------------------------------------------
     def apply_points(self, X: Any, mask: Any = None, out: np.ndarray | None = None) -> np.ndarray:
@@ -454,9 +466,13 @@ class CameraTransform:
             i = int(np.argmax(err))
             raise ValueError(f"R_obj[{i}] is not orthonormal (|R R^T - I| = {err[i]:.2g}): {Ro[i].tolist()}")
         s, Q = self._similarity()
-        R_new = Q @ Ro
+        n = len(Ro)
+        if Ro.flags.c_contiguous:  # Q @ Ro as one (3, 3N) product: the values of one BLAS product per cuboid
+            R_new = np.ascontiguousarray((Q @ Ro.transpose(1, 0, 2).reshape(3, 3 * n)).reshape(3, n, 3).transpose(1, 0, 2))
+        else:
+            R_new = Q @ Ro
         if self.is_mirror and chirality == "safe":
-            R_new = R_new @ chirality_fix(free_axis)
+            R_new = (R_new.reshape(3 * n, 3) @ chirality_fix(free_axis)).reshape(n, 3, 3)  # likewise, one product
         m = _padding(mask, len(c))
         return (_keep_padding(R_new, Ro, m), _keep_padding(update_points(c, self.A), c, m),
                 _keep_padding(sz * s, sz, m))

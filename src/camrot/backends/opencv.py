@@ -130,12 +130,17 @@ def edge_band(H: np.ndarray, H_inv: np.ndarray, src_size: tuple[int, int],
     return np.concatenate(rows), np.concatenate(cols)
 
 
+#: ``behind=`` default of :func:`warp` and :func:`footprint_mask`: compute :func:`behind_mask` of ``H_inv``
+COMPUTE: Any = object()
+
+
 def warp(img: np.ndarray, H: np.ndarray, H_inv: np.ndarray, size: tuple[int, int],
-         interpolation: Interpolation = "bilinear", fill: Any = 0) -> np.ndarray:
+         interpolation: Interpolation = "bilinear", fill: Any = 0, behind: Any = COMPUTE) -> np.ndarray:
     """Warp an (h, w[, C]) array to ``size = (W', H')`` with the src->dst homography ``H``.
 
     Any channel count. uint8, uint16, int16, float32 and float64 use OpenCV directly; other
     dtypes (bool, int32, int64, ...) are supported with ``nearest`` through an index warp.
+    ``behind``: :func:`behind_mask` of ``H_inv`` and ``size`` when the caller has it (None or the mask).
     """
     flag = _flag(interpolation)
     H = np.asarray(H, dtype=np.float64)
@@ -146,7 +151,8 @@ def warp(img: np.ndarray, H: np.ndarray, H_inv: np.ndarray, size: tuple[int, int
     else:
         raise TypeError(f"{interpolation} interpolation needs uint8, uint16, float32 or float64 data, "
                         f"got {img.dtype}; use interpolation='nearest' for labels")
-    behind = behind_mask(H_inv, *size)
+    if behind is COMPUTE:
+        behind = behind_mask(H_inv, *size)
     if behind is not None:
         out[behind] = fill
     return out
@@ -439,7 +445,8 @@ def _analytic_ok() -> bool:
 
 
 def footprint_mask(H: np.ndarray, H_inv: np.ndarray, src_size: tuple[int, int],
-                   size: tuple[int, int], analytic: bool | None = None, out: np.ndarray | None = None) -> np.ndarray:
+                   size: tuple[int, int], analytic: bool | None = None, out: np.ndarray | None = None,
+                   behind: Any = COMPUTE) -> np.ndarray:
     """Bool (H', W'): destination pixels whose nearest source pixel exists and whose ray is in front.
 
     The mask of a nearest ``cv2.warpPerspective`` of a ones image, pixel for pixel. Where this OpenCV's
@@ -447,7 +454,7 @@ def footprint_mask(H: np.ndarray, H_inv: np.ndarray, src_size: tuple[int, int],
     warped source rectangle instead of warped (about 4x cheaper at 640x480); ``analytic=False``
     warps, ``True`` insists on intervals where they apply. Writeable and the caller's own either way
     (a recycled buffer nobody refers to any more: :func:`set_mask_pool_bytes`), or written into ``out``
-    (a writeable C-contiguous bool (H', W') array), which is returned.
+    (a writeable C-contiguous bool (H', W') array), which is returned. ``behind``: as :func:`warp`'s.
     """
     H = np.asarray(H, np.float64)
     if out is not None and not (isinstance(out, np.ndarray) and out.dtype == bool and out.shape == (size[1], size[0])
@@ -463,7 +470,8 @@ def footprint_mask(H: np.ndarray, H_inv: np.ndarray, src_size: tuple[int, int],
         m = _analytic_footprint(H, src_size, size, out)
     if m is None:
         m = _warped_ones(H, src_size, size, out)
-    behind = behind_mask(H_inv, *size)
+    if behind is COMPUTE:
+        behind = behind_mask(H_inv, *size)
     if behind is not None:
         m &= ~behind
     return m

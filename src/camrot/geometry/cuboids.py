@@ -91,7 +91,10 @@ def clipped_projection_boxes(K: Any, corners: Any, near: float = 0.05) -> tuple[
         c, K = corners, like(K, corners) if not is_torch(K) else K.to(dtype=corners.dtype)
     Kb = K[..., None, :, :]  # one K per batch entry, shared by its N cuboids
     if xp is np and c[..., 2].min(initial=np.inf) >= near:  # every corner in front: the 8 corners' box
-        p = c @ np.ascontiguousarray(np.swapaxes(Kb, -1, -2))  # matvec(Kb, c)
+        if K.ndim == 2 and c.flags.c_contiguous:  # one K: one (N * 8, 3) BLAS product, the values of one per cuboid
+            p = (c.reshape(-1, 3) @ np.ascontiguousarray(K.T)).reshape(c.shape)
+        else:
+            p = c @ np.ascontiguousarray(np.swapaxes(Kb, -1, -2))  # matvec(Kb, c)
         uv = p[..., :2] / p[..., 2:3]
         return np.concatenate([uv.min(-2), uv.max(-2)], -1), np.ones(c.shape[:-2], bool)
     a, b, keep = clip_segments_near(c[..., EDGES[:, 0], :], c[..., EDGES[:, 1], :], near)  # (..., N, 12, 3)

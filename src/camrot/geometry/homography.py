@@ -71,6 +71,12 @@ def may_fall_behind(H_inv: Any, width: int, height: int) -> bool:
 
     Decided from the four canvas corners (one host sync for a torch batch: True if any sample can).
     """
+    if type(H_inv) is np.ndarray and H_inv.shape == (3, 3) and H_inv.dtype == np.float64:
+        # one numpy matrix: corner_w's float64 products and sums on Python floats (the same roundings)
+        a, b, c = H_inv[2].tolist()
+        lo, ru, rv = -0.5, width - 0.5, height - 0.5
+        return (a * lo + b * lo + c <= MIN_W or a * ru + b * lo + c <= MIN_W
+                or a * ru + b * rv + c <= MIN_W or a * lo + b * rv + c <= MIN_W)
     return bool((corner_w(H_inv, width, height) <= MIN_W).any())
 
 
@@ -85,6 +91,9 @@ def exact_flip(H: Any, width: int, height: int) -> tuple[int, ...] | None:
     """
     Hn = np.asarray(H, dtype=np.float64)
     Hn = Hn / Hn[2, 2]
+    (_, h01, _), (h10, _, _), (h20, h21, _) = Hn.tolist()
+    if not (abs(h01) <= 1e-12 and abs(h10) <= 1e-12 and abs(h20) <= 1e-12 and abs(h21) <= 1e-12):
+        return None  # every candidate has these four entries 0 (tolerance 1e-12): the common, rotated case
     for axes in ((), (1,), (0,), (0, 1)):
         F = np.eye(3)
         if 1 in axes:

@@ -18,14 +18,18 @@ import numpy as np
 from .._xp import like, mT, namespace
 
 
+_EYE3 = np.eye(3)
+_EYE3.setflags(write=False)
+
+
 def _elementary(axis: int, angle: Any) -> Any:
     """Right-handed rotation about ``axis`` (0=x, 1=y, 2=z) by ``angle`` radians, shape (..., 3, 3)."""
-    xp = namespace(angle)
-    if xp is np and np.ndim(angle) == 0:  # scalar fast path (the common per-sample case)
+    if type(angle) is float or (namespace(angle) is np and np.ndim(angle) == 0):  # scalar fast path (per sample)
         c, s = math.cos(float(angle)), math.sin(float(angle))
         m = [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]] if axis == 0 else \
             [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]] if axis == 1 else [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
         return np.array(m)
+    xp = namespace(angle)
     if xp is np:  # an array of angles: fill one array (no stacks)
         c, s = np.cos(angle), np.sin(angle)
         out = np.zeros(np.shape(c) + (3, 3), np.result_type(c))
@@ -91,6 +95,8 @@ def similarity_parts(A: Any) -> tuple[Any, Any, Any]:
     xp = namespace(A)
     s = xp.abs(xp.linalg.det(A)) ** (1.0 / 3.0)
     Q = A / s[..., None, None]
+    if xp is np and Q.shape == (3, 3) and Q.dtype == np.float64:  # one matrix: orthonormality_error, less dispatch
+        return s, Q, np.abs(Q @ Q.T - _EYE3).max() <= 1e-9
     tol = max(1e-9, 100 * float(xp.finfo(Q.dtype).eps))
     return s, Q, orthonormality_error(Q) <= tol
 
