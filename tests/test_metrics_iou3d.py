@@ -477,3 +477,28 @@ def test_plane_ordered_chunks_equal_one_pair_per_chunk():
     assert (ref > 0).mean() > 0.5
     for chunk in (7, 64, 512):
         np.testing.assert_allclose(_pair_volumes(ca, EA, cb, EB, chunk=chunk), ref, rtol=1e-12, atol=1e-15)
+
+
+def test_fitted_pose_equals_fitting_its_corners():
+    # a box given as (R, center, size) is fitted straight from the pose: the same box as fitting its corners
+    from camrot.metrics.iou3d import fitted, fitted_pose, iou_from_volumes, pair_intersections
+    rng = np.random.default_rng(24)
+    n = 200
+    R = Rotation.random(n, random_state=1).as_matrix()
+    R[::3] *= rng.uniform(0.5, 2.0, (len(R[::3]), 1, 3))        # not orthonormal: any linear map is a box
+    R[1::5, :, 0] *= -1                                           # mirrored
+    c, size = rng.uniform(-1, 1, (n, 3)) + [0, 0, 30], rng.uniform(0.05, 2.0, (n, 3))
+    size[::7, 1] *= -1
+    fp, fc = fitted_pose(R, c, size), fitted(boxes(R, c, size))
+    for a, b in zip(fp, fc):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-13)
+    ia, ib = rng.integers(0, n, 3000), rng.integers(0, n, 3000)
+    got = iou_from_volumes(pair_intersections(fp, fp, ia, ib), fp.volume[ia], fp.volume[ib])
+    want = iou_from_volumes(pair_intersections(fc, fc, ia, ib), fc.volume[ia], fc.volume[ib])
+    assert (want > 0).mean() > 0.1
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)
+    assert ((got > 0) == (want > 0)).all()
+    with pytest.raises(ValueError, match=r"degenerate"):
+        fitted_pose(R[:3], c[:3], np.array([[1.0, 1.0, 1.0], [1.0, 0.0, 1.0], [1.0, 1.0, 1.0]]), ids=np.array([5, 6, 7]))
+    with pytest.raises(ValueError, match=r"boxes \[6\] have a non-finite"):
+        fitted_pose(R[:3], np.array([[0.0, 0, 0], [np.nan, 0, 0], [0, 0, 0]]), size[:3], ids=np.array([5, 6, 7]))

@@ -355,9 +355,24 @@ def fitted_pose(R: np.ndarray, center: np.ndarray, size: np.ndarray, name: str =
     E = R * size[:, None, :]
     if N == 0:
         return Fitted(center, E, np.zeros(0), np.zeros(0))
-    half = 0.5 * (E.reshape(-1, 3) @ _CORNER_SIGNS_T)
-    scale = np.linalg.norm(E, axis=1).max(axis=1)
-    return Fitted(center, E, *_volume_radius(E, half, scale, name, ids))
+    (x0, x1, x2), (y0, y1, y2), (z0, z1, z2) = E[:, 0].T, E[:, 1].T, E[:, 2].T     # columns e_j = (x_j, y_j, z_j)
+    # the face normals e1 x e2, e2 x e0, e0 x e1 (explicit: np.cross is several times slower)
+    cx = [y1 * z2 - z1 * y2, y2 * z0 - z2 * y0, y0 * z1 - z0 * y1]
+    cy = [z1 * x2 - x1 * z2, z2 * x0 - x2 * z0, z0 * x1 - x0 * z1]
+    cz = [x1 * y2 - y1 * x2, x2 * y0 - y2 * x0, x0 * y1 - y0 * x1]
+    vol = np.abs(x0 * cx[0] + y0 * cy[0] + z0 * cz[0])
+    areas = np.sqrt(np.stack([cx[j] * cx[j] + cy[j] * cy[j] + cz[j] * cz[j] for j in range(3)], axis=1))
+    scale = np.sqrt(np.max([x * x + y * y + z * z for x, y, z in ((x0, y0, z0), (x1, y1, z1), (x2, y2, z2))], axis=0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        thick = np.where(areas > 0, vol[:, None] / np.where(areas > 0, areas, 1.0), 0.0).min(axis=1)
+    bad = np.flatnonzero(~(thick > THICKNESS_RTOL * scale))
+    if len(bad):
+        raise ValueError(f"{name}: boxes {_named(bad, ids)} are degenerate (zero volume: smallest thickness "
+                         f"{thick[bad[0]]:.3g} for largest edge {scale[bad[0]]:.3g})")
+    # circumradius: half the longest diagonal e0 +- e1 +- e2
+    diag2 = [(x0 + s1 * x1 + s2 * x2) ** 2 + (y0 + s1 * y1 + s2 * y2) ** 2 + (z0 + s1 * z1 + s2 * z2) ** 2
+             for s1, s2 in ((1, 1), (1, -1), (-1, 1), (-1, -1))]
+    return Fitted(center, E, vol, 0.5 * np.sqrt(np.max(diag2, axis=0)))
 
 
 def pair_intersections(a: Fitted, b: Fitted, ia: np.ndarray, ib: np.ndarray) -> np.ndarray:
