@@ -21,7 +21,8 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from itertools import chain
+from itertools import chain, repeat
+from operator import is_, is_not
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -60,6 +61,10 @@ def _first(entries: list[dict[str, Any]], keys: tuple[str, ...]) -> list[Any]:
         if any(v is None for v in out):
             out = [d.get(k) if v is None else v for v, d in zip(out, entries)]
     return out
+
+
+def _has_none(values: list[Any]) -> bool:
+    return any(map(is_, values, repeat(None)))          # by identity: values may be arrays
 
 
 def _label(d: dict[str, Any]) -> str:
@@ -108,9 +113,13 @@ def _boxes(entries: list[dict[str, Any]], corner_keys: tuple[str, ...], rot_keys
     rots = _first(entries, rot_keys)
     centers = [d.get("center_cam") for d in entries]
     dims = [d.get("dimensions") for d in entries]
-    pose_form = np.fromiter(map(lambda r, c, w: r is not None and c is not None and w is not None, rots, centers, dims),
-                            bool, n)
-    has_c = np.fromiter(map(lambda c: c is not None, corners), bool, n)
+    if any(_has_none(v) for v in (rots, centers, dims)):
+        pose_form = np.fromiter(map(lambda r, c, w: r is not None and c is not None and w is not None,
+                                    rots, centers, dims), bool, n)
+    else:
+        pose_form = np.ones(n, dtype=bool)
+    has_c = np.fromiter(map(lambda c: c is not None, corners), bool, n) if any(map(is_not, corners, repeat(None))) \
+        else np.zeros(n, dtype=bool)
     out = _Boxes(np.zeros((n, 8, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 3)), has_c)
     bad = np.flatnonzero(~pose_form & ~has_c)
     if len(bad):
@@ -166,9 +175,9 @@ def _fitted(boxes: _Boxes, who: str, idx: np.ndarray | None = None) -> Fitted:
 def _depths(entries: list[dict[str, Any]], boxes: _Boxes) -> np.ndarray:
     """(N,) ``depth`` where given, else the box centre's z."""
     z = boxes.center[:, 2].copy()
-    for i, d in enumerate(entries):
-        if d.get("depth") is not None:
-            z[i] = float(d["depth"])
+    given: list[Any] = [d.get("depth") for d in entries]
+    for i in [i for i, v in enumerate(given) if v is not None]:
+        z[i] = float(given[i])
     return z
 
 
@@ -334,8 +343,9 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
     anns = [a for a, v in zip(gt.get("annotations", []), valid) if v]
     acat = [c for c, v in zip(acat, valid) if v]
     image_ids = {im["id"] for im in gt.get("images", [])}
+    pred_images = [p["image_id"] for p in preds]
     if image_ids:
-        unknown = sorted({p["image_id"] for p in preds} - image_ids, key=str)
+        unknown = sorted(set(pred_images) - image_ids, key=str)
         if unknown:
             raise ValueError(f"predictions refer to image_ids not in the GT: {unknown[:10]}")
     gboxes = _boxes(anns, ("bbox3D_cam", "bbox3D"), ("R_cam", "pose"))
@@ -349,7 +359,7 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
     gign = np.array([gt_ignored(a) for a in anns], dtype=bool)
 
     # groups (image, category) in first-seen order: annotations, then predictions
-    grp, group_cat = _groups([a["image_id"] for a in anns] + [p["image_id"] for p in preds],
+    grp, group_cat = _groups([a["image_id"] for a in anns] + pred_images,
                              [cat_index[c] for c in chain(acat, pcat)])
     ggrp, pgrp = grp[:len(anns)], grp[len(anns):]
     n_groups = len(group_cat)
@@ -370,7 +380,8 @@ def evaluate_omni3d(gt_json: Any, predictions: Any, iou_thresholds: Any = IOU_TH
     flat = _pair_ious(pboxes, gboxes, pair_p, pair_g)
 
     # detections per group by score (stable), at most max_dets; groups in order
-    det = np.lexsort((np.arange(len(preds)), -scores, pgrp))
+    det = np.argsort(-scores, kind="stable")                       # two stable sorts: lexsort's order, faster
+    det = det[np.argsort(pgrp[det], kind="stable")]
     det_start = np.concatenate([[0], np.cumsum(npg)])[:-1]
     rank = np.arange(len(det)) - det_start[pgrp[det]]
     det = det[rank < max_dets]
