@@ -4,6 +4,8 @@ Writes ``<out>/runs.jsonl`` (one line per finished run), ``<out>/summary.md`` (t
 intervals, the issue's bounds, the environments), ``<out>/<task>.png`` (every arm against the test
 tilt) and ``<out>/readme.md`` (the README's paragraph). ``--report RUNS.jsonl`` only rebuilds them.
 ``--plan`` picks a set of runs (:data:`runner.PLANS`); without it, ``--arms`` x ``--seeds``.
+``--write-docs`` regenerates docs/experiments.md and the README paragraph: round two's tables from the runs
+given, round three's and the detection task's from ``results/round3_runs.jsonl`` and ``results/det_runs.jsonl``.
 """
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ from .report import plot, readme_paragraph, summary, update_docs
 from .runner import PLANS, load_jsonl, plan, run_many
 from .train import RunConfig
 
-DEFAULT_ARMS = {"depth": ("none", "2drot", "3drot"), "box": ("none", "2drot", "3drot")}
+DEFAULT_ARMS = {"depth": ("none", "2drot", "3drot"), "box": ("none", "2drot", "3drot"), "det": ("none", "2drot", "3drot")}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -51,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
                 bad = set(arms) - set(ARMS)
                 if bad:
                     ap.error(f"unknown arm(s) {sorted(bad)}; choose from {ARMS}")
-                size = {"width": 64, "height": 48} if task == "box" else {}
+                size = {"width": 64, "height": 48} if task in ("box", "det") else {}
                 configs += [RunConfig(task=task, arm=arm, seed=s, iters=a.iters, n_train=a.n_train,
                                       train_tilt=a.train_tilt, **size) for s in seeds for arm in arms]
         jsonl = a.out / "runs.jsonl"
@@ -72,8 +74,10 @@ def main(argv: list[str] | None = None) -> int:
         para = readme_paragraph(runs)
         (a.out / "readme.md").write_text(para + "\n")
         print("\nREADME paragraph:\n\n" + para)
-    if a.write_docs:
-        update_docs(runs, Path("docs/experiments.md"), Path("README.md"))
+    if a.write_docs:       # round two's tables from the runs given; round three and detection from results/
+        res = Path(__file__).parent / "results"
+        r3, det = (load_jsonl(res / n) if (res / n).exists() else None for n in ("round3_runs.jsonl", "det_runs.jsonl"))
+        update_docs(runs, Path("docs/experiments.md"), Path("README.md"), round3=r3, det=det)
     for task in TASKS:
         if any(r["config"]["task"] == task for r in runs):
             try:

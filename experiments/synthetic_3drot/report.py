@@ -239,8 +239,8 @@ def plot(runs: list[dict], task: str, path: Path, metric: str | None = None) -> 
     return path
 
 
-def _mean_delta(runs: list[dict], a: str, b: str, t: str) -> str:
-    d = paired_delta(runs, "depth", a, b, t, "abs_rel")
+def _mean_delta(runs: list[dict], a: str, b: str, t: str, task: str = "depth") -> str:
+    d = paired_delta(runs, task, a, b, t, HEADLINE[task])
     if not d:
         return "n/a (not run)"
     if len(d) == 1:
@@ -280,6 +280,49 @@ def readme_paragraph(runs: list[dict]) -> str:
         f"[docs/experiments.md](docs/experiments.md).")
 
 
+def _seeds(runs: list[dict], task: str, a: str, b: str, t: str) -> str:
+    n = len(paired_delta(runs, task, a, b, t, HEADLINE[task]))
+    return f"{n} seed{'s' if n != 1 else ''}"
+
+
+def readme_paragraph3(round3: list[dict], round2: list[dict], det: list[dict]) -> str:
+    """The README's experiment paragraph: round three's design (``round3``: depth, none / 2DRot / 3DRot at
+    round one's size with p = 0.5) and its bounds, round two's arms that separate exactness from coverage
+    (``round2``), and the detection task (``det``)."""
+    r3, r2, dt = _task(round3, "depth"), _task(round2, "depth"), _task(det, "det")
+    c = next(r["config"] for r in r3 if r["config"]["arm"] == "3drot")
+    held = all(ok for *_, ok in bounds(r3))
+    f = _mean_delta
+    text = (
+        f"`python -m experiments.synthetic_3drot --plan round3` renders indoor rooms with an exact numpy ray "
+        f"caster (NYU-scaled K), checks that 3DRot of a render *is* the render from the rotated camera (depth "
+        f"median error 0.4 %, cuboids exact to 1e-15; 2DRot: 5.8 %), and trains a tiny U-Net for depth "
+        f"({c['width']} × {c['height']} images, {c['iters']} iterations of {c['batch']}) at camera tilts of ±2°, "
+        f"testing at ±2°, ±10° and ±15°. With yaw, pitch and roll drawn from ±{c['aug']:g}° on "
+        f"{100 * c['p']:.0f} % of the samples, over {_seeds(r3, 'depth', '3drot', 'none', '10')} (mean paired "
+        f"change of abs_rel, 95 % t-interval), 3DRot changes abs_rel at ±10° by {f(r3, '3drot', 'none', '10')} "
+        f"against no augmentation and by {f(r3, '3drot', '2drot', '10')} against the paper's 2DRot, and by "
+        f"{f(r3, '3drot', 'none', '2')} at the training poses: the issue's bounds (≤ −10 %, ≤ −7 %, ≤ +5 %) "
+        + ("hold, and CI checks them. " if held else "do not all hold. "))
+    if r2:
+        text += (
+            f"Round two's smaller runs ({r2[0]['config']['width']} × {r2[0]['config']['height']}) test the thesis "
+            f"itself: at ±10° 3DRot changes abs_rel by {f(r2, '3drot', '3drot_approx', '10')} against the same "
+            f"warps without the depth-value update and by {f(r2, '3drot', '2drot_shift', '10')} against 2DRot plus "
+            f"the pitch's image shift (neither decided), while true renders at 3DRot's poses change it by "
+            f"{f(r2, 'oracle', '3drot', '10')} against 3DRot; so these runs do not show that exactness, rather "
+            f"than coverage, is what helps. ")
+    if dt:
+        text += (
+            f"Detection (3 boxes a room, a CenterNet-style network, AP3D over `camrot.metrics`' 3D IoU "
+            f"thresholds, {_seeds(dt, 'det', '3drot', 'none', '10')}): 3DRot changes AP3D at ±10° by "
+            f"{f(dt, '3drot', 'none', '10', 'det')} against none and by {f(dt, '3drot', '2drot', '10', 'det')} "
+            f"against 2DRot, and by {f(dt, '3drot', 'none', '2', 'det')} at ±2° (higher is better). ")
+    return text + ("A tiny model on clean synthetic rooms, on a CPU budget: not the size of any gain on real data. "
+                   "Set-up, every arm, confidence intervals, the runtimes and what the experiment does not show: "
+                   "[docs/experiments.md](docs/experiments.md).")
+
+
 def summary(runs: list[dict]) -> str:
     """All tables of all tasks present, as markdown."""
     parts = []
@@ -298,15 +341,24 @@ def summary(runs: list[dict]) -> str:
     return "\n".join(parts)
 
 
-def update_docs(runs: list[dict], doc: Path, readme: Path | None = None) -> None:
-    """Rewrite the generated parts: ``doc`` between ``<!-- results:start -->`` and ``<!-- results:end -->``,
-    and the README's paragraph between ``<!-- experiment:start -->`` and ``<!-- experiment:end -->``."""
+def update_docs(runs: list[dict], doc: Path, readme: Path | None = None, round3: list[dict] | None = None,
+                det: list[dict] | None = None) -> None:
+    """Rewrite the generated parts: ``doc`` between ``<!-- results:start -->`` and ``<!-- results:end -->``
+    (``runs``: round two), between ``<!-- round3:start -->`` and ``<!-- round3:end -->`` (``round3`` and
+    ``det``), and the README's paragraph between ``<!-- experiment:start -->`` and ``<!-- experiment:end -->``."""
     def put(path: Path, start: str, end: str, text: str) -> None:
         s = path.read_text()
         i, j = s.index(start) + len(start), s.index(end)
         path.write_text(s[:i] + "\n" + text + "\n" + s[j:])
 
+    if round3 is not None:
+        put(doc, "<!-- round3:start -->", "<!-- round3:end -->", summary(round3 + (det or [])))
+
     put(doc, "<!-- results:start -->", "<!-- results:end -->", summary(runs))
-    if readme is not None:
+    if readme is not None and round3 is not None:
+        text = textwrap.fill(readme_paragraph3(round3, runs, det or []), 105, break_long_words=False,
+                             break_on_hyphens=False)
+        put(readme, "<!-- experiment:start -->", "<!-- experiment:end -->", text)
+    elif readme is not None:
         text = textwrap.fill(readme_paragraph(runs), 105, break_long_words=False, break_on_hyphens=False)
         put(readme, "<!-- experiment:start -->", "<!-- experiment:end -->", text)

@@ -51,7 +51,7 @@ def run_many(configs: Iterable[RunConfig], jobs: int = 2, jsonl: Path | None = N
             el = time.perf_counter() - t0
             eta = el / len(out) * (len(configs) - len(out))
             m = rec["metrics"]
-            key = "abs_rel" if rec["config"]["task"] == "depth" else "TRANS"
+            key = {"depth": "abs_rel", "box": "TRANS", "det": "AP3D"}[rec["config"]["task"]]
             vals = "  ".join(f"{key}@{t}={m[t][key]:.4f}" for t in m)
             print(f"[{len(out)}/{len(configs)}] {_name(configs[i]):<28} {vals}  ({rec['train_s']:.0f} s train; "
                   f"elapsed {el / 60:.1f} min, eta {eta / 60:.1f} min)", file=sys.stderr, flush=True)
@@ -93,10 +93,16 @@ NO_SHIFT_TILTS = (2.0, 8.0, 10.0, 15.0)
 PLANS = {"table": "the published table: CORE_ARMS on every seed, then EXTRA on the first EXTRA_SEEDS seeds",
          "ci": "none / 2DRot / 3DRot at the round-two size",
          "round1": "round one's configuration (64 x 48, 1000 x 32 iterations, +-10 deg on yaw, pitch and roll): "
-                   "none / 2DRot / 3DRot, the CI regression check"}
+                   "none / 2DRot / 3DRot",
+         "round3": "round one's size and range with the rotation arms firing half the time (p = 0.5): "
+                   "none / 2DRot / 3DRot, the design whose 5-seed runs CI holds to the issue's bounds",
+         "det": "the detection task (3 boxes a room, AP3D): none / 2DRot / 3DRot, 1000 x 32 iterations"}
 #: round one's run size and augmentation range (docs/experiments.md, "Round one")
 ROUND1 = dict(width=64, height=48, iters=1000, batch=32, n_test=400, aug=10.0, aug_yaw=10.0)
 EXTRA_SEEDS = 3
+#: round three's design: round one's run with p = 0.5 (``none`` ignores p; its config keeps the default)
+ROUND3_P = 0.5
+DET = dict(task="det", iters=1000, batch=32)
 
 
 def plan(name: str, seeds: Iterable[int]) -> list[RunConfig]:
@@ -106,6 +112,11 @@ def plan(name: str, seeds: Iterable[int]) -> list[RunConfig]:
         return [RunConfig(arm=a, seed=s) for s in seeds for a in ("none", "2drot", "3drot")]
     if name == "round1":
         return [RunConfig(arm=a, seed=s, **ROUND1) for s in seeds for a in ("none", "2drot", "3drot")]
+    if name == "round3":
+        return [RunConfig(arm=a, seed=s, **ROUND1, **({} if a == "none" else {"p": ROUND3_P}))
+                for s in seeds for a in ("none", "3drot", "2drot")]
+    if name == "det":
+        return [RunConfig(arm=a, seed=s, **DET) for s in seeds for a in ("none", "3drot", "2drot")]
     if name != "table":
         raise ValueError(f"plan must be one of {sorted(PLANS)}, got {name!r}")
     out = [RunConfig(arm=a, seed=s) for s in seeds for a in CORE_ARMS]
