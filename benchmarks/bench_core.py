@@ -24,7 +24,7 @@ is (H, W, 3) (one nearest warp either way). Peers that are not installed are ski
 (`pip install .[bench]`).
 
 Run:
-python benchmarks/bench_core.py [--rounds N] [--sizes 640x480 1242x375]
+python benchmarks/bench_core.py [--rounds N] [--sizes 640x480 1242x375] [--clock wall|cpu]
 """
 from __future__ import annotations
 
@@ -49,18 +49,20 @@ NAMES = {"image": "warp_image / cv2.warpPerspective",
          "kornia": "img+1000 kp+20 boxes / kornia (CPU)"}
 
 
-def median_rounds(pairs: dict, rounds: int, inner: int) -> dict:
-    """Interleaved A-B-B-A timing: per round, each function's mean over ``inner`` calls; medians (ms)."""
+def median_rounds(pairs: dict, rounds: int, inner: int, clock=time.perf_counter) -> dict:
+    """Interleaved A-B-B-A timing: per round, each function's mean over ``inner`` calls; medians (ms).
+
+    ``clock``: the wall clock, or ``time.process_time`` (this process's CPU time, steadier on shared cores)."""
     ts: dict = {k: [] for k in pairs}
     keys = list(pairs)
     for f in pairs.values():
         f()
     for r in range(rounds):
         for k in (keys if r % 2 == 0 else keys[::-1]):
-            t = time.perf_counter()
+            t = clock()
             for _ in range(inner):
                 pairs[k]()
-            ts[k].append((time.perf_counter() - t) / inner * 1e3)
+            ts[k].append((clock() - t) / inner * 1e3)
     return {k: float(np.median(v)) for k, v in ts.items()}
 
 
@@ -197,12 +199,16 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=12)
     ap.add_argument("--inner", type=int, default=10)
     ap.add_argument("--sizes", nargs="+", default=["640x480", "1242x375"])
+    ap.add_argument("--clock", choices=["wall", "cpu"], default="wall",
+                    help="time by the wall clock, or by this process's CPU time (steadier when other jobs share the cores)")
     args = ap.parse_args()
+    clock = time.perf_counter if args.clock == "wall" else time.process_time
     cv2.setNumThreads(1)
     rng = np.random.default_rng(0)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"OpenCV {cv2.__version__}, cv2 threads {cv2.getNumThreads()}, {os.cpu_count()} CPUs, load average "
-          f"{load:.1f}; A-B-B-A rounds x{args.rounds}, medians (ratios are comparable only within one run)")
+          f"{load:.1f}; A-B-B-A rounds x{args.rounds}, medians by the {args.clock} clock (ratios are comparable only "
+          "within one run)")
     print(f"\n{'size':>9}  {'case':<50} {'camrot ms':>9} {'base ms':>8} {'ratio':>6} {'goal':>6}")
     versions = set()
     for wh in args.sizes:
@@ -220,7 +226,7 @@ def main() -> None:
                "rotation": lambda: camrot.rotation(d["cam"], **d["angles"])}  # the per-sample fixed cost
         fns.update({k: v for k, v in p.items() if callable(v)})
         versions |= {f"{k.split('_')[0]} {v}" for k, v in p.items() if k.endswith("_version")}
-        med = median_rounds(fns, args.rounds, args.inner)
+        med = median_rounds(fns, args.rounds, args.inner, clock)
         cases = {"image": ("image", "raw_rgb"), "mask": ("mask", "raw_mask"), "nyu": ("nyu", "sw_nyu"),
                  "kitti": ("kitti", "sw_kitti"), "albu_persp": ("cr_2d", "albu_persp"),
                  "albu_affine": ("cr_2d", "albu_affine"), "kornia": ("cr_float", "kornia")}
