@@ -21,5 +21,5 @@ def scratch(name: str, shape: tuple[int, ...], dtype: torch.dtype, device: torch
 
 
 def release_workspace() -> None:
-    """Free this thread's reusable CPU buffers (the random policy's sampling grids and w maps)."""
+    """Free this thread's reusable CPU buffers (sampling grids, w maps, the OpenCV sampler's interleaved copies)."""
     _POOL.buffers = {}

@@ -313,6 +313,17 @@ def torch_threads_for_cv2() -> Iterator[None]:
         cv2.setNumThreads(prev)
 
 
+_SCRATCH_MAX = 32 << 20  # bytes: bigger interleaved copies are allocated per call (not kept per thread)
+
+
+def _interleaved(name: str, shape: tuple, dtype: torch.dtype) -> np.ndarray | None:
+    """A reused (H, W, n) CPU buffer (numpy view) for the OpenCV sampler's interleaved copies, or None
+    (cv2 allocates) when it would be over :data:`_SCRATCH_MAX`."""
+    if math.prod(shape) * dtype.itemsize > _SCRATCH_MAX:
+        return None
+    return scratch(name, shape, dtype, torch.device("cpu")).numpy()
+
+
 class OpenCVSampler:
     """Warps CPU (B, C, H, W) maps per sample and channel with the core's OpenCV backend
     (:mod:`camrot.backends.opencv`: ``cv2.warpPerspective`` of the homography ``H``, rays behind
@@ -352,9 +363,11 @@ class OpenCVSampler:
         if self._valid is None:
             from ..backends.opencv import footprint_mask
             wd, hd = self.dst_size
+            behind = self._behind_masks()
             with torch_threads_for_cv2():
                 v = [np.ones((hd, wd), bool) if b in self.exact else
-                     footprint_mask(self.H[b], self.H_inv[b], self.src_size, self.dst_size) for b in range(len(self.H))]
+                     footprint_mask(self.H[b], self.H_inv[b], self.src_size, self.dst_size, behind=behind[b])
+                     for b in range(len(self.H))]
             self._valid = torch.from_numpy(v[0][None] if len(v) == 1 else np.stack(v))
         return self._valid
 
@@ -390,10 +403,14 @@ class OpenCVSampler:
                 continue
             for c in range(0, C, step):
                 n = min(step, C - c)
-                if n > 1:  # the core's call on an interleaved (H, W, n) copy, copied back into the planes
-                    r = cv2.warpPerspective(cv2.merge([xn[b, i] for i in range(c, c + n)]), self.H[b], self.dst_size,
-                                            flags=flag, borderMode=cv2.BORDER_CONSTANT, borderValue=border)
-                    out[b, c:c + n].copy_(torch.from_numpy(r).permute(2, 0, 1))
+                if n > 1:  # the core's call on an interleaved (H, W, n) copy, copied back into the planes; both
+                    # interleaved arrays are this thread's reused scratch (no page faults), numpy de-interleaves
+                    src, dst = (_interleaved(k, shape + (n,), x.dtype) for k, shape in
+                                (("cv_src", xn.shape[2:]), ("cv_dst", on.shape[2:])))
+                    src = cv2.merge([xn[b, i] for i in range(c, c + n)], src)
+                    r = cv2.warpPerspective(src, self.H[b], self.dst_size, dst, flags=flag,
+                                            borderMode=cv2.BORDER_CONSTANT, borderValue=border)
+                    np.copyto(on[b, c:c + n], r.transpose(2, 0, 1))
                 elif direct:  # cv2 writes into the output's channel plane (no copy)
                     cv2.warpPerspective(xn[b, c], self.H[b], self.dst_size, dst=on[b, c], flags=flag,
                                         borderMode=cv2.BORDER_CONSTANT, borderValue=border)
