@@ -45,8 +45,10 @@ def _yaw(a: np.ndarray) -> np.ndarray:
     return R
 
 
-def synthetic(n_images: int, n_gt: int = 6, n_det: int = 100, seed: int = 0) -> tuple[dict, list]:
-    """-> (Omni3D GT dict, predictions list) in the centre + dimensions + rotation form."""
+def synthetic(n_images: int, n_gt: int = 6, n_det: int = 100, seed: int = 0, form: str = "pose") -> tuple[dict, list]:
+    """-> (Omni3D GT dict, predictions list) in the centre + dimensions + rotation form; ``form="corners"``
+    adds the 8 corners as Omni3D's files and Cube R-CNN's outputs carry them (``bbox3D_cam``, ``bbox3D``),
+    which the evaluator prefers over the pose."""
     rng = np.random.default_rng(seed)
     ng, nd = n_images * n_gt, n_images * n_det
     g_img = np.repeat(np.arange(n_images), n_gt)
@@ -64,6 +66,10 @@ def synthetic(n_images: int, n_gt: int = 6, n_det: int = 100, seed: int = 0) -> 
     d_R = np.where(near[:, None, None], g_R[src] @ _yaw(rng.normal(0, 0.2, nd)),
                    _yaw(rng.uniform(-np.pi, np.pi, nd)))
     score = rng.random(nd)
+    if form == "corners":
+        from camrot.geometry import cuboid_corners
+        g_k = cuboid_corners(g_R, g_c, g_d[:, [2, 1, 0]])         # Omni3D [W, H, L] -> object (x, y, z) = [L, H, W]
+        d_k = cuboid_corners(d_R, d_c, d_d[:, [2, 1, 0]])
     gt = {"images": [{"id": int(i)} for i in range(n_images)],
           "categories": [{"id": k, "name": n} for k, n in enumerate(CATS)],
           "annotations": [{"id": int(j), "image_id": int(g_img[j]), "category_id": int(g_cat[j]),
@@ -72,20 +78,25 @@ def synthetic(n_images: int, n_gt: int = 6, n_det: int = 100, seed: int = 0) -> 
     preds = [{"image_id": int(d_img[i]), "category_id": int(d_cat[i]), "score": float(score[i]),
               "center_cam": d_c[i].tolist(), "dimensions": d_d[i].tolist(), "pose": d_R[i].tolist()}
              for i in range(nd)]
+    if form == "corners":
+        for j, a in enumerate(gt["annotations"]):
+            a["bbox3D_cam"] = g_k[j].tolist()
+        for i, p in enumerate(preds):
+            p["bbox3D"] = d_k[i].tolist()
     return gt, preds
 
 
-def _timed(n: int) -> dict:
-    gt, preds = synthetic(n)
+def _timed(n: int, form: str = "pose") -> dict:
+    gt, preds = synthetic(n, form=form)
     w, c = time.perf_counter(), time.process_time()
     r = evaluate_omni3d(gt, preds)
     return {"wall": time.perf_counter() - w, "cpu": time.process_time() - c, "AP3D": r["overall"]["AP3D"]}
 
 
-def _against(ref: Path, images: list[int], repeats: int) -> None:
+def _against(ref: Path, images: list[int], repeats: int, form: str = "pose") -> None:
     """A-B-B-A: ``ref``'s camrot (A) and this checkout's (B), one process per run."""
     def run(src: Path, n: int) -> dict:
-        out = subprocess.run([sys.executable, __file__, "--src", str(src), "--one", str(n)], check=True,
+        out = subprocess.run([sys.executable, __file__, "--src", str(src), "--one", str(n), "--form", form], check=True,
                              capture_output=True, text=True).stdout
         return json.loads(out.strip().splitlines()[-1])
     here = Path(__file__).resolve().parents[1] / "src"
@@ -112,21 +123,24 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--against", type=Path, help="another checkout's root, timed on the same data, interleaved")
+    ap.add_argument("--form", choices=("pose", "corners"), default="pose",
+                    help="pose: centre + dimensions + rotation only; corners: also the 8 corners, as Omni3D's GT "
+                         "files and Cube R-CNN's predictions have them (the evaluator then fits the corners)")
     ap.add_argument("--src", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.one is not None:                     # one timed run, as JSON (for --against)
-        print(json.dumps(_timed(args.one)))
+        print(json.dumps(_timed(args.one, args.form)))
         return
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"{os.cpu_count()} CPUs, load average {load:.1f}, OMP_NUM_THREADS={os.environ['OMP_NUM_THREADS']}")
     if args.against is not None:
-        _against(args.against, args.images, args.repeats)
+        _against(args.against, args.images, args.repeats, args.form)
         return
     if args.profile:
         import cProfile
         import pstats
-        gt, preds = synthetic(args.images[0])
+        gt, preds = synthetic(args.images[0], form=args.form)
         pr = cProfile.Profile()
         pr.enable()
         evaluate_omni3d(gt, preds)
@@ -136,7 +150,7 @@ def main() -> None:
     print(f"{'images':>7} {'gts':>8} {'dets':>9} {'wall s':>8} {'CPU s':>8} {'wall/5k':>8} {'CPU/5k':>7} {'goal':>6}"
           "  (the goal is wall time on a quiet machine; on a loaded one read the CPU time)")
     for n in args.images:
-        gt, preds = synthetic(n)
+        gt, preds = synthetic(n, form=args.form)
         walls, cpus = [], []
         for _ in range(args.repeats):
             w, c = time.perf_counter(), time.process_time()
