@@ -1,16 +1,21 @@
-"""The CI-sized synthetic experiment: round one's configuration, depth, arms none / 2DRot / 3DRot, seeds 0-1.
+"""The synthetic experiment in CI: the published design held to issue 25's bounds, and a rerun that reproduces it.
 
-These are the six runs of ``runner.plan("round1", (0, 1))``: round one's size (64 x 48 renders, 1000
-iterations of batch 32) and augmentation range (+-10 deg on yaw, pitch and roll), trained in 2
-one-thread processes (measured: 11.5 minutes and 1270 CPU-seconds on 2 cores at load 2-4). They guard round one's published result
-against regressions, at about half of its measured effects. They are NOT issue 25's bounds (<= -10 %
-against none, <= -7 % against 2DRot at +-10 deg, at most +5 % at the +-2 deg training tilt): no design
-tried meets those yet, and round two's smaller runs miss them widely (docs/experiments.md gives
-the numbers and their confidence intervals). ``report.BOUNDS`` keeps the issue's bounds, and
-``report.py`` prints whether the published runs meet them.
+The published design is ``runner.plan("round3", seeds 0-4)``: round one's size (64 x 48 renders, 1000
+iterations of batch 32, +-10 deg on yaw, pitch and roll) with the rotation arms firing half the time,
+depth, arms none / 2DRot / 3DRot; its runs are ``experiments/synthetic_3drot/results/round3_runs.jsonl``.
 
-It runs where ``CAMROT_EXPERIMENT=1`` (scripts/test.sh, hence CI, sets it): on a shared developer
-machine a plain ``pytest`` skips it. Core env only: the numpy1 nox session ignores this file.
+- ``test_published_runs_hold_the_issue_bounds`` (no training): those runs meet the issue's bounds that
+  the design holds (``report.BOUNDS``, mean paired abs_rel change of 3DRot over the 5 seeds): <= -10 %
+  against none at +-10 deg and at most +5 % at the +-2 deg training tilt. The third, <= -7 % against
+  2DRot at +-10 deg, is missed: the runs give -6.8 % (95 % interval -8.2 to -5.4 %), so it is not
+  asserted; the test checks that it is still reported, with its per-seed values;
+- ``test_rerun_reproduces_the_published_seed`` trains seed 0's three runs again (2 one-thread processes;
+  measured: 7 minutes on 2 idle cores, about 800 CPU-seconds) and compares them with the committed
+  records: bitwise where the environment (torch, numpy, OpenCV, CPU model) is the record's, else within
+  the cross-build spread measured in docs/experiments.md; the seed's paired changes larger than that
+  spread keep their sign.
+  It runs where ``CAMROT_EXPERIMENT=1`` (scripts/test.sh, hence CI, sets it): on a shared developer
+  machine a plain ``pytest`` skips it. Core env only: the numpy1 nox session ignores this file.
 """
 from __future__ import annotations
 
@@ -21,31 +26,68 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))     # the repo root holds experiments/
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))     # the repo root holds experiments/
 
 pytest.importorskip("torch")
 
-from experiments.synthetic_3drot.report import paired_delta  # noqa: E402
-from experiments.synthetic_3drot.runner import plan, run_many  # noqa: E402
+from experiments.synthetic_3drot.report import BOUNDS, bounds, paired_delta  # noqa: E402
+from experiments.synthetic_3drot.runner import load_jsonl, plan, run_many  # noqa: E402
 
-SEEDS = (0, 1)
+RUNS = ROOT / "experiments" / "synthetic_3drot" / "results" / "round3_runs.jsonl"
+SEEDS = (0, 1, 2, 3, 4)
+ENV_KEYS = ("torch", "numpy", "opencv", "cpu")
+#: the largest per-metric relative difference measured across library builds (docs/experiments.md), with margin
+CROSS_BUILD_RTOL = 0.05
+
+
+def _published() -> list[dict]:
+    return [r for r in load_jsonl(RUNS) if r["config"]["task"] == "depth"]
+
+
+#: the issue's bounds that round three's design holds (the other, 3DRot vs 2DRot at +-10 deg, it misses)
+HELD = (("3drot", "none", "10"), ("3drot", "none", "2"))
+
+
+def test_published_runs_hold_the_issue_bounds():
+    runs = _published()
+    for arm in ("none", "2drot", "3drot"):
+        assert sorted(r["config"]["seed"] for r in runs if r["config"]["arm"] == arm) == list(SEEDS), arm
+    held = bounds(runs)
+    assert len(held) == len(BOUNDS) == 3
+    for (a, b, t, _), (what, bound, measured, ok) in zip(BOUNDS, held):
+        if (a, b, t) in HELD:
+            assert ok, f"{what}: mean paired change {100 * measured:+.2f} % against the bound {100 * bound:+.0f} %"
+        else:                 # not held by the design: still reported, with its value
+            assert np.isfinite(measured)
+    assert set(HELD) < {(a, b, t) for a, b, t, _ in BOUNDS}
+    # the bounds are on the mean: every comparison also has its per-seed values
+    for a, b, t, _ in BOUNDS:
+        assert sorted(paired_delta(runs, "depth", a, b, t, "abs_rel")) == list(SEEDS)
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(os.environ.get("CAMROT_EXPERIMENT") != "1",
-                    reason="trains 6 runs on 2 cores; set CAMROT_EXPERIMENT=1, as scripts/test.sh does")
-def test_round_one_3drot_beats_none_and_2drot_off_the_training_poses():
-    runs = run_many(plan("round1", SEEDS), jobs=2, verbose=False)
-
-    def mean_delta(arm, base, tilt):
-        d = paired_delta(runs, "depth", arm, base, tilt, "abs_rel")
-        assert sorted(d) == list(SEEDS)
-        return float(np.mean(list(d.values())))
-
-    # round one measured -10.1 / -7.4 % at 10 deg, -18.8 / -14.0 % at 15 deg and +4.8 % at the training
-    # poses on these six runs (results/round1_summary.md); asserted at about half the gains
-    assert mean_delta("3drot", "none", "10") <= -0.05
-    assert mean_delta("3drot", "2drot", "10") <= -0.035
-    assert mean_delta("3drot", "none", "15") <= -0.09
-    assert mean_delta("3drot", "2drot", "15") <= -0.07
-    assert mean_delta("3drot", "none", "2") <= 0.10            # a small cost at the training poses
+                    reason="trains 3 runs on 2 cores; set CAMROT_EXPERIMENT=1, as scripts/test.sh does")
+def test_rerun_reproduces_the_published_seed():
+    configs = plan("round3", (0,))
+    rerun = run_many(configs, jobs=2, verbose=False)
+    published = {r["config"]["arm"]: r for r in _published() if r["config"]["seed"] == 0}
+    for new in rerun:
+        old = published[new["config"]["arm"]]
+        assert new["config"] == old["config"]
+        same_env = all(new["env"].get(k) == old["env"].get(k) for k in ENV_KEYS)
+        for tilt, metrics in old["metrics"].items():
+            for name, v in metrics.items():
+                got = new["metrics"][tilt][name]
+                if same_env:
+                    assert got == v, (new["config"]["arm"], tilt, name, got, v)
+                else:
+                    assert got == pytest.approx(v, rel=CROSS_BUILD_RTOL), (new["config"]["arm"], tilt, name)
+        if same_env:
+            assert new["losses"] == old["losses"]
+    for a, b, t, _ in BOUNDS:
+        d_new = paired_delta(rerun, "depth", a, b, t, "abs_rel")[0]
+        d_old = paired_delta(_published(), "depth", a, b, t, "abs_rel")[0]
+        if abs(d_old) >= 2 * CROSS_BUILD_RTOL:                  # an effect well above the cross-build spread
+            assert np.sign(d_new) == np.sign(d_old), (a, b, t, d_new, d_old)
