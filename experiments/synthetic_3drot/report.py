@@ -302,8 +302,11 @@ def readme_paragraph3(round3: list[dict], round2: list[dict], det: list[dict]) -
         f"{100 * c['p']:.0f} % of the samples, over {_seeds(r3, 'depth', '3drot', 'none', '10')} (mean paired "
         f"change of abs_rel, 95 % t-interval), 3DRot changes abs_rel at ±10° by {f(r3, '3drot', 'none', '10')} "
         f"against no augmentation and by {f(r3, '3drot', '2drot', '10')} against the paper's 2DRot, and by "
-        f"{f(r3, '3drot', 'none', '2')} at the training poses: the issue's bounds (≤ −10 %, ≤ −7 %, ≤ +5 %) "
-        + ("hold, and CI checks them. " if held else "do not all hold. "))
+        f"{f(r3, '3drot', 'none', '2')} at the training poses. "
+        + ("The issue's bounds (≤ −10 %, ≤ −7 %, ≤ +5 %) hold. " if held else
+           "Of the issue's bounds on the mean, " + "; ".join(
+               f"{d.replace('3DRot ', '')} ≤ {100 * bd:+.0f} % {'holds' if ok else f'is missed ({100 * m:+.1f} %)'}"
+               for d, bd, m, ok in bounds(r3)) + "; CI asserts those that hold. "))
     if r2:
         text += (
             f"Round two's smaller runs ({r2[0]['config']['width']} × {r2[0]['config']['height']}) test the thesis "
