@@ -19,6 +19,7 @@ depth, arms none / 2DRot / 3DRot; its runs are ``experiments/synthetic_3drot/res
 """
 from __future__ import annotations
 
+import json
 import os
 import sys
 from pathlib import Path
@@ -75,7 +76,7 @@ def test_rerun_reproduces_the_published_seed():
     published = {r["config"]["arm"]: r for r in _published() if r["config"]["seed"] == 0}
     for new in rerun:
         old = published[new["config"]["arm"]]
-        assert new["config"] == old["config"]
+        assert json.loads(json.dumps(new["config"])) == old["config"]        # as stored (tuples as lists)
         same_env = all(new["env"].get(k) == old["env"].get(k) for k in ENV_KEYS)
         for tilt, metrics in old["metrics"].items():
             for name, v in metrics.items():
