@@ -9,6 +9,7 @@ from camrot.geometry.cuboids import clipped_projection_boxes, cuboid_corners
 from camrot.geometry.homography import MIN_W, corner_w, exact_flip, may_fall_behind
 from camrot.geometry.mirrors import chirality_fix
 from camrot.geometry.rotations import camera_rotation
+from camrot.transform import _ONE_GEMM
 
 CAM = camrot.Camera.from_fxfycxcy(500.0, 510.0, 321.3, 238.7, 640, 480)
 
@@ -48,6 +49,10 @@ def test_apply_cuboids_single_products_equal_one_per_cuboid(mirror):
         want = want @ chirality_fix(2)
     for Ro in (R, np.asfortranarray(R), R[::-1].copy()[::-1]):  # contiguous, and views the general product takes
         got = T.apply_cuboids(Ro, c, s)[0]
+        if not _ONE_GEMM:       # numpy 1.x: the stacked product as before, whose roundings depend on the layout
+            want = Q @ Ro
+            if mirror:
+                want = want @ chirality_fix(2)
         assert got.flags.c_contiguous and got.tobytes() == want.tobytes()
     assert T.apply_cuboids(R[:0], c[:0], s[:0])[0].shape == (0, 3, 3)
 

@@ -135,6 +135,9 @@ def check_samples(samples: Any) -> int:
 
 _EYE3 = np.eye(3)
 _EYE3.setflags(write=False)
+#: numpy 2's stacked matmul takes one BLAS product per matrix, so one (3, 3N) product gives its values bit for bit;
+#: numpy 1.x sums small stacks in its own loop (other roundings), so there the stacked product stays
+_ONE_GEMM = np.lib.NumpyVersion(np.__version__) >= "2.0.0"
 
 #: Points per cuboid edge of the curved-edge 2D boxes (camera models; see ModelTransform.boxes2d_from_cuboids).
 EDGE_SAMPLES = 64
@@ -467,12 +470,13 @@ class CameraTransform:
             raise ValueError(f"R_obj[{i}] is not orthonormal (|R R^T - I| = {err[i]:.2g}): {Ro[i].tolist()}")
         s, Q = self._similarity()
         n = len(Ro)
-        if Ro.flags.c_contiguous:  # Q @ Ro as one (3, 3N) product: the values of one BLAS product per cuboid
+        if _ONE_GEMM and Ro.flags.c_contiguous:  # Q @ Ro as one (3, 3N) product: numpy 2's values per cuboid
             R_new = np.ascontiguousarray((Q @ Ro.transpose(1, 0, 2).reshape(3, 3 * n)).reshape(3, n, 3).transpose(1, 0, 2))
         else:
             R_new = Q @ Ro
         if self.is_mirror and chirality == "safe":
-            R_new = (R_new.reshape(3 * n, 3) @ chirality_fix(free_axis)).reshape(n, 3, 3)  # likewise, one product
+            F = chirality_fix(free_axis)
+            R_new = (R_new.reshape(3 * n, 3) @ F).reshape(n, 3, 3) if _ONE_GEMM else R_new @ F   # likewise
         m = _padding(mask, len(c))
         return (_keep_padding(R_new, Ro, m), _keep_padding(update_points(c, self.A), c, m),
                 _keep_padding(sz * s, sz, m))
