@@ -136,6 +136,18 @@ def _named(bad: np.ndarray, ids: np.ndarray | None) -> list[int]:
     return (bad[:10] if ids is None else np.asarray(ids)[bad[:10]]).tolist()
 
 
+
+def _refuse_degenerate(vol: np.ndarray, areas: np.ndarray, scale: np.ndarray, name: str,
+                       ids: np.ndarray | None) -> None:
+    """Raise for boxes thinner than ``THICKNESS_RTOL`` of their largest edge ``scale`` (N,); the thickness along
+    axis j is the volume (N,) over the area (N, 3) of the face spanned by the other two edges."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        thick = np.where(areas > 0, vol[:, None] / np.where(areas > 0, areas, 1.0), 0.0).min(axis=1)
+    bad = np.flatnonzero(~(thick > THICKNESS_RTOL * scale))
+    if len(bad):
+        raise ValueError(f"{name}: boxes {_named(bad, ids)} are degenerate (zero volume: smallest thickness "
+                         f"{thick[bad[0]]:.3g} for largest edge {scale[bad[0]]:.3g})")
+
 def _volume_radius(E: np.ndarray, half: np.ndarray, scale: np.ndarray, name: str, ids: np.ndarray | None
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Volume and circumradius (N,) of boxes E (N, 3, 3) with corner offsets ``half`` (3N, 8) and
@@ -145,12 +157,7 @@ def _volume_radius(E: np.ndarray, half: np.ndarray, scale: np.ndarray, name: str
     # thickness along axis j = volume / area of the face spanned by the other two edges
     areas = np.stack([np.linalg.norm(np.cross(E[:, :, (j + 1) % 3], E[:, :, (j + 2) % 3]), axis=-1)
                       for j in range(3)], axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        thick = np.where(areas > 0, vol[:, None] / np.where(areas > 0, areas, 1.0), 0.0).min(axis=1)
-    bad = np.flatnonzero(~(thick > THICKNESS_RTOL * scale))
-    if len(bad):
-        raise ValueError(f"{name}: boxes {_named(bad, ids)} are degenerate (zero volume: smallest thickness "
-                         f"{thick[bad[0]]:.3g} for largest edge {scale[bad[0]]:.3g})")
+    _refuse_degenerate(vol, areas, scale, name, ids)
     radius = np.sqrt((half * half).reshape(N, 3, 8).sum(axis=1).max(axis=1))
     return vol, radius
 
@@ -363,12 +370,7 @@ def fitted_pose(R: np.ndarray, center: np.ndarray, size: np.ndarray, name: str =
     vol = np.abs(x0 * cx[0] + y0 * cy[0] + z0 * cz[0])
     areas = np.sqrt(np.stack([cx[j] * cx[j] + cy[j] * cy[j] + cz[j] * cz[j] for j in range(3)], axis=1))
     scale = np.sqrt(np.max([x * x + y * y + z * z for x, y, z in ((x0, y0, z0), (x1, y1, z1), (x2, y2, z2))], axis=0))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        thick = np.where(areas > 0, vol[:, None] / np.where(areas > 0, areas, 1.0), 0.0).min(axis=1)
-    bad = np.flatnonzero(~(thick > THICKNESS_RTOL * scale))
-    if len(bad):
-        raise ValueError(f"{name}: boxes {_named(bad, ids)} are degenerate (zero volume: smallest thickness "
-                         f"{thick[bad[0]]:.3g} for largest edge {scale[bad[0]]:.3g})")
+    _refuse_degenerate(vol, areas, scale, name, ids)
     # circumradius: half the longest diagonal e0 +- e1 +- e2
     diag2 = [(x0 + s1 * x1 + s2 * x2) ** 2 + (y0 + s1 * y1 + s2 * y2) ** 2 + (z0 + s1 * z1 + s2 * z2) ** 2
              for s1, s2 in ((1, 1), (1, -1), (-1, 1), (-1, -1))]
