@@ -161,8 +161,7 @@ class Sample:
 
 def box_uvz(center: np.ndarray, cam: camrot.Camera = NYU_CAMERA) -> np.ndarray:
     """(3,) camera-frame centre -> (u, v, z)."""
-    uv, z = cam.project(np.asarray(center, dtype=np.float64)[None])
-    return np.array([uv[0, 0], uv[0, 1], z[0]])
+    return boxes_uvz(np.asarray(center, dtype=np.float64)[None], cam)[0]
 
 
 def boxes_uvz(centers: np.ndarray, cam: camrot.Camera = NYU_CAMERA) -> np.ndarray:

@@ -52,8 +52,9 @@ class DetNet(nn.Module):
         return self.head(self.features(x - 0.5))
 
 
-def _rot_target(R: np.ndarray) -> np.ndarray:
-    """(M, 3, 3) -> (M, 6): gravity (y) column, then the length (x) column made sign-canonical."""
+def rot_target(R: np.ndarray) -> np.ndarray:
+    """(M, 3, 3) -> (M, 6): gravity (y) column, then the length (x) column made sign-canonical (a box is
+    symmetric under 180 deg about its y axis). The box task's target too."""
     x = np.where((R[:, 0, 0] >= 0)[:, None], R[:, :, 0], -R[:, :, 0])
     return np.concatenate([R[:, :, 1], x], axis=1)
 
@@ -69,7 +70,7 @@ def targets(uvz: np.ndarray, R: np.ndarray, size: np.ndarray, grid: tuple[int, i
     reg = np.zeros((CHANNELS - 1, gh, gw), np.float32)
     mask = np.zeros(grid, bool)
     yy, xx = np.mgrid[0:gh, 0:gw] + 0.5
-    rot = _rot_target(R)
+    rot = rot_target(R)
     for j in range(len(uvz)):
         u, v, z = uvz[j] / np.array([STRIDE, STRIDE, 1.0])
         if not (z > 0 and 0 <= u < gw and 0 <= v < gh):

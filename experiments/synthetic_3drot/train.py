@@ -24,7 +24,7 @@ import torch
 from camrot.metrics import evaluate_depth, gravity_error, trans_error
 
 from .data import Augmenter, Frames, Sample, box_uvz, camera, test_set, train_set
-from .detection import DetNet, evaluate_det, targets
+from .detection import DetNet, evaluate_det, rot_target, targets
 from .detection import loss as det_loss
 from .models import BoxNet, TinyUNet, rotation_from_6d
 MAX_DEPTH = 10.0
@@ -115,11 +115,8 @@ def _log_depth(samples: list[Sample]) -> tuple[torch.Tensor, torch.Tensor]:
 
 def _box_targets(samples: list[Sample], cam) -> torch.Tensor:
     """(B, 9): u / W, v / H, log z, gravity axis (y column), length axis (x column, sign-canonical)."""
-    rows = []
-    for s in samples:
-        R = s.box_R
-        x = R[:, 0] if R[0, 0] >= 0 else -R[:, 0]      # a box is symmetric under 180 deg about its y axis
-        rows.append(np.r_[s.uvz[0] / cam.width, s.uvz[1] / cam.height, math.log(s.uvz[2]), R[:, 1], x])
+    rows = [np.r_[s.uvz[0] / cam.width, s.uvz[1] / cam.height, math.log(s.uvz[2]), rot_target(s.box_R[None])[0]]
+            for s in samples]
     return torch.tensor(np.array(rows), dtype=torch.float32)
 
 
