@@ -10,15 +10,13 @@ given, round three's and the detection task's from ``results/round3_runs.jsonl``
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
-from dataclasses import asdict
 from pathlib import Path
 
 from .data import ARMS, TASKS
 from .report import plot, readme_paragraph, summary, update_docs
-from .runner import PLANS, load_jsonl, plan, run_many
+from .runner import PLANS, config_key, load_jsonl, plan, run_many
 from .train import RunConfig
 
 DEFAULT_ARMS = {"depth": ("none", "2drot", "3drot"), "box": ("none", "2drot", "3drot"), "det": ("none", "2drot", "3drot")}
@@ -58,8 +56,8 @@ def main(argv: list[str] | None = None) -> int:
                                       train_tilt=a.train_tilt, **size) for s in seeds for arm in arms]
         jsonl = a.out / "runs.jsonl"
         done = load_jsonl(jsonl) if jsonl.exists() else []
-        have = {json.dumps(r["config"], sort_keys=True) for r in done}
-        todo = [c for c in configs if json.dumps(asdict(c), sort_keys=True) not in have]
+        have = {config_key(r["config"]) for r in done}
+        todo = [c for c in configs if config_key(c) not in have]
         print(f"{len(todo)} runs on {a.jobs} process(es) ({len(configs) - len(todo)} already in {jsonl})",
               file=sys.stderr)
         t0 = time.perf_counter()

@@ -72,18 +72,24 @@ def run_many(configs: Iterable[RunConfig], jobs: int = 2, jsonl: Path | None = N
     return [out[i] for i in range(len(configs))]
 
 
+def config_key(config: RunConfig | dict) -> str:
+    """A run's identity: its config as JSON, with the defaults of fields added after it was recorded
+    (a record without ``aug`` ran with today's default, 8 degrees), so old records resume and dedupe."""
+    c = asdict(config) if isinstance(config, RunConfig) else config
+    return json.dumps({**asdict(RunConfig()), **c}, sort_keys=True)
+
+
 def load_jsonl(path: Path) -> list[dict]:
     """Runs from a JSONL file (a later line for the same config replaces an earlier one)."""
-    recs: dict[tuple, dict] = {}
+    recs: dict[str, dict] = {}
     for line in Path(path).read_text().splitlines():
         if line.strip():
             r = json.loads(line)
-            c = r["config"]
-            recs[json.dumps(c, sort_keys=True)] = r
+            recs[config_key(r["config"])] = r
     return list(recs.values())
 
 
-__all__ = ["run_many", "load_jsonl", "plan", "PLANS", "RunConfig", "RunResult"]
+__all__ = ["run_many", "load_jsonl", "config_key", "plan", "PLANS", "RunConfig", "RunResult"]
 
 
 #: the arms that every seed of the published table has, and those that fewer seeds have
