@@ -502,3 +502,24 @@ def test_fitted_pose_equals_fitting_its_corners():
         fitted_pose(R[:3], c[:3], np.array([[1.0, 1.0, 1.0], [1.0, 0.0, 1.0], [1.0, 1.0, 1.0]]), ids=np.array([5, 6, 7]))
     with pytest.raises(ValueError, match=r"boxes \[6\] have a non-finite"):
         fitted_pose(R[:3], np.array([[0.0, 0, 0], [np.nan, 0, 0], [0, 0, 0]]), size[:3], ids=np.array([5, 6, 7]))
+
+
+def test_blocked_fit_equals_numpy_reductions():
+    # _fit works block by block with the sums written out; bit for bit numpy's mean, det, norm and cross
+    from camrot.geometry.mirrors import CORNER_SIGNS
+    from camrot.metrics.iou3d import _face_areas, _fit
+    rng = np.random.default_rng(25)
+    n = 1000
+    k = boxes(Rotation.random(n, random_state=2).as_matrix(), rng.normal(0, 30, (n, 3)), rng.uniform(0.01, 5, (n, 3)))
+    k += rng.normal(0, 1e-6, k.shape)
+    center, E, vol, radius = _fit(k, "k")
+    for block in (1, 7, 256):
+        for a, b in zip(_fit(k, "k", block=block), (center, E, vol, radius)):
+            np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(center, k.mean(axis=1))
+    np.testing.assert_array_equal(E, (np.swapaxes(k, 1, 2).reshape(-1, 8) @ CORNER_SIGNS).reshape(n, 3, 3) / 4.0)
+    np.testing.assert_array_equal(vol, np.abs(np.linalg.det(E)))
+    half = 0.5 * np.einsum("nij,kj->nki", E, CORNER_SIGNS)
+    np.testing.assert_allclose(radius, np.linalg.norm(half, axis=2).max(axis=1), rtol=1e-15)
+    want = np.stack([np.linalg.norm(np.cross(E[:, :, (j + 1) % 3], E[:, :, (j + 2) % 3]), axis=-1) for j in range(3)], -1)
+    np.testing.assert_array_equal(_face_areas(E), want)

@@ -96,10 +96,10 @@ def _corner_offsets(E: np.ndarray) -> np.ndarray:
     return np.swapaxes((E.reshape(-1, 3) @ _CORNER_SIGNS_T).reshape(len(E), 3, 8), 1, 2)
 
 
-def _fit(corners: Any, name: str, ids: np.ndarray | None = None
+def _fit(corners: Any, name: str, ids: np.ndarray | None = None, block: int = 8192
          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:func:`fit_boxes` -> (center, E, volume (N,), circumradius (N,)); errors name box ``ids[k]``
-    (default k)."""
+    (default k). Computed ``block`` boxes at a time, so that the intermediates stay in cache."""
     c = real_array(name, corners, finite=False)
     if c.ndim != 3 or c.shape[1:] != (8, 3):
         raise ValueError(f"{name} must have shape (N, 8, 3), got {c.shape}")
@@ -107,34 +107,75 @@ def _fit(corners: Any, name: str, ids: np.ndarray | None = None
         bad = np.flatnonzero(~np.isfinite(c).all(axis=(1, 2)))
         raise ValueError(f"{name}: boxes {_named(bad, ids)} have non-finite corners")
     N = len(c)
-    center = c.mean(axis=1)
-    cT = np.swapaxes(c, 1, 2).reshape(-1, 8)             # (3N, 8): one row per box and coordinate
-    # E[:, :, j] = (sum of the corners with sign + on axis j - those with sign -) / 4: one flat product
-    E = (cT @ CORNER_SIGNS).reshape(N, 3, 3) / 4.0
     if N == 0:
-        return center, E, np.zeros(0), np.zeros(0)
-    half = 0.5 * (E.reshape(-1, 3) @ _CORNER_SIGNS_T)    # (3N, 8) fitted corners about the centre
-    d = center.reshape(-1, 1) + half - cT
-    resid = np.sqrt((d * d).reshape(N, 3, 8).sum(axis=1).max(axis=1))   # largest corner distance
-    lengths = np.linalg.norm(E, axis=1)                  # (N, 3) edge lengths
-    scale = lengths.max(axis=1)
+        return np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0), np.zeros(0)
+    parts = [_fit_block(c[s:s + block]) for s in range(0, N, block)]
+    center, E, resid, scale, absmax, vol, areas, radius = (np.concatenate(x) for x in zip(*parts))
     # allow the input's own rounding (e.g. float32 corners far from the origin)
     eps = np.finfo(np.asarray(corners).dtype).eps if np.issubdtype(np.asarray(corners).dtype, np.floating) else 0.0
-    tol = np.maximum(CORNER_RTOL * scale, 16 * eps * np.abs(c).max(axis=(1, 2))) if eps else CORNER_RTOL * scale
+    tol = np.maximum(CORNER_RTOL * scale, 16 * eps * absmax) if eps else CORNER_RTOL * scale
     bad = np.flatnonzero(~(resid <= tol))
     if len(bad):
         raise ValueError(
             f"{name}: boxes {_named(bad, ids)} do not form a cuboid in Omni3D/pytorch3d corner order "
             f"(fit residual {resid[bad[0]]:.3g} vs largest edge {scale[bad[0]]:.3g}); "
             "expected v0(-,-,-) v1(+,-,-) v2(+,+,-) v3(-,+,-) v4(-,-,+) v5(+,-,+) v6(+,+,+) v7(-,+,+)")
-    vol, radius = _volume_radius(E, half, scale, name, ids)
+    _refuse_degenerate(vol, areas, scale, name, ids)
     return center, E, vol, radius
+
+
+def _fit_block(c: np.ndarray) -> tuple[np.ndarray, ...]:
+    """For corners c (n, 8, 3) float64: centre (n, 3), E (n, 3, 3), fit residual (largest corner distance),
+    largest edge, largest |coordinate|, volume (n,), face areas (n, 3) and circumradius (n,). Sums are
+    written out in numpy's own order for these reductions (the mean over the corners, the norms), so the
+    results are those of ``c.mean(axis=1)``, ``np.linalg.norm`` and ``np.cross``, bit for bit."""
+    n = len(c)
+    cT = np.swapaxes(c, 1, 2).reshape(-1, 8)             # (3n, 8): one row per box and coordinate
+    s = cT[:, 0] + cT[:, 1]                              # the mean over the 8 corners, left to right
+    for k in range(2, 8):
+        s += cT[:, k]
+    s /= 8.0
+    # E[:, :, j] = (sum of the corners with sign + on axis j - those with sign -) / 4: one flat product
+    E = (cT @ CORNER_SIGNS).reshape(n, 3, 3) / 4.0
+    half = 0.5 * (E.reshape(-1, 3) @ _CORNER_SIGNS_T)    # (3n, 8) fitted corners about the centre
+    d = s[:, None] + half
+    d -= cT
+    d *= d
+    resid = np.sqrt(_sum3(d.reshape(n, 3, 8)).max(axis=1))      # largest corner distance
+    scale = np.sqrt(_sum3(E * E).max(axis=1))            # largest edge length
+    absmax = np.abs(c.reshape(n, 24)).max(axis=1)
+    vol = np.abs(np.linalg.det(E))
+    areas = _face_areas(E)
+    radius = np.sqrt(_sum3((half * half).reshape(n, 3, 8)).max(axis=1))
+    return s.reshape(n, 3), E, resid, scale, absmax, vol, areas, radius
+
+
+def _sum3(x: np.ndarray) -> np.ndarray:
+    """x[:, 0] + x[:, 1] + x[:, 2] for x (n, 3, m): the sum over axis 1, as numpy's reduction orders it."""
+    out = x[:, 0] + x[:, 1]
+    out += x[:, 2]
+    return out
+
+
+def _face_normals(E: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+    """The x, y, z components of the face normals e1 x e2, e2 x e0, e0 x e1 of E (n, 3, 3) with columns e_j
+    (explicit: np.cross is several times slower; the same products and differences, so the same bits)."""
+    (x0, x1, x2), (y0, y1, y2), (z0, z1, z2) = E[:, 0].T, E[:, 1].T, E[:, 2].T     # columns e_j = (x_j, y_j, z_j)
+    cx = [y1 * z2 - z1 * y2, y2 * z0 - z2 * y0, y0 * z1 - z0 * y1]
+    cy = [z1 * x2 - x1 * z2, z2 * x0 - x2 * z0, z0 * x1 - x0 * z1]
+    cz = [x1 * y2 - y1 * x2, x2 * y0 - y2 * x0, x0 * y1 - y0 * x1]
+    return cx, cy, cz
+
+
+def _face_areas(E: np.ndarray, normals: tuple[list[np.ndarray], ...] | None = None) -> np.ndarray:
+    """(n, 3) areas of the faces spanned by the other two edges of E (n, 3, 3) (the norms of its face normals)."""
+    cx, cy, cz = _face_normals(E) if normals is None else normals
+    return np.sqrt(np.stack([cx[j] * cx[j] + cy[j] * cy[j] + cz[j] * cz[j] for j in range(3)], axis=1))
 
 
 def _named(bad: np.ndarray, ids: np.ndarray | None) -> list[int]:
     """The first 10 of the boxes ``bad`` (positions), as ``ids`` numbers them."""
     return (bad[:10] if ids is None else np.asarray(ids)[bad[:10]]).tolist()
-
 
 
 def _refuse_degenerate(vol: np.ndarray, areas: np.ndarray, scale: np.ndarray, name: str,
@@ -147,19 +188,6 @@ def _refuse_degenerate(vol: np.ndarray, areas: np.ndarray, scale: np.ndarray, na
     if len(bad):
         raise ValueError(f"{name}: boxes {_named(bad, ids)} are degenerate (zero volume: smallest thickness "
                          f"{thick[bad[0]]:.3g} for largest edge {scale[bad[0]]:.3g})")
-
-def _volume_radius(E: np.ndarray, half: np.ndarray, scale: np.ndarray, name: str, ids: np.ndarray | None
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Volume and circumradius (N,) of boxes E (N, 3, 3) with corner offsets ``half`` (3N, 8) and
-    largest edge ``scale`` (N,); raise for a degenerate box."""
-    N = len(E)
-    vol = np.abs(np.linalg.det(E))
-    # thickness along axis j = volume / area of the face spanned by the other two edges
-    areas = np.stack([np.linalg.norm(np.cross(E[:, :, (j + 1) % 3], E[:, :, (j + 2) % 3]), axis=-1)
-                      for j in range(3)], axis=-1)
-    _refuse_degenerate(vol, areas, scale, name, ids)
-    radius = np.sqrt((half * half).reshape(N, 3, 8).sum(axis=1).max(axis=1))
-    return vol, radius
 
 
 def fit_boxes(corners: Any, name: str = "corners") -> tuple[np.ndarray, np.ndarray]:
@@ -363,12 +391,9 @@ def fitted_pose(R: np.ndarray, center: np.ndarray, size: np.ndarray, name: str =
     if N == 0:
         return Fitted(center, E, np.zeros(0), np.zeros(0))
     (x0, x1, x2), (y0, y1, y2), (z0, z1, z2) = E[:, 0].T, E[:, 1].T, E[:, 2].T     # columns e_j = (x_j, y_j, z_j)
-    # the face normals e1 x e2, e2 x e0, e0 x e1 (explicit: np.cross is several times slower)
-    cx = [y1 * z2 - z1 * y2, y2 * z0 - z2 * y0, y0 * z1 - z0 * y1]
-    cy = [z1 * x2 - x1 * z2, z2 * x0 - x2 * z0, z0 * x1 - x0 * z1]
-    cz = [x1 * y2 - y1 * x2, x2 * y0 - y2 * x0, x0 * y1 - y0 * x1]
+    cx, cy, cz = normals = _face_normals(E)
     vol = np.abs(x0 * cx[0] + y0 * cy[0] + z0 * cz[0])
-    areas = np.sqrt(np.stack([cx[j] * cx[j] + cy[j] * cy[j] + cz[j] * cz[j] for j in range(3)], axis=1))
+    areas = _face_areas(E, normals)
     scale = np.sqrt(np.max([x * x + y * y + z * z for x, y, z in ((x0, y0, z0), (x1, y1, z1), (x2, y2, z2))], axis=0))
     _refuse_degenerate(vol, areas, scale, name, ids)
     # circumradius: half the longest diagonal e0 +- e1 +- e2

@@ -118,9 +118,12 @@ def _boxes(entries: list[dict[str, Any]], corner_keys: tuple[str, ...], rot_keys
                                     rots, centers, dims), bool, n)
     else:
         pose_form = np.ones(n, dtype=bool)
-    has_c = np.fromiter(map(lambda c: c is not None, corners), bool, n) if any(map(is_not, corners, repeat(None))) \
-        else np.zeros(n, dtype=bool)
-    out = _Boxes(np.zeros((n, 8, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 3)), has_c)
+    if not _has_none(corners):
+        has_c = np.ones(n, dtype=bool)
+    elif any(map(is_not, corners, repeat(None))):
+        has_c = np.fromiter(map(is_not, corners, repeat(None)), bool, n)
+    else:
+        has_c = np.zeros(n, dtype=bool)
     bad = np.flatnonzero(~pose_form & ~has_c)
     if len(bad):
         raise ValueError(f"{_label(entries[bad[0]])} has no 3D box: needs one of {list(corner_keys)} or "
@@ -129,20 +132,31 @@ def _boxes(entries: list[dict[str, Any]], corner_keys: tuple[str, ...], rot_keys
     def sub(values: list[Any], idx: np.ndarray) -> list[Any]:
         return values if len(idx) == n else [values[i] for i in idx.tolist()]
 
+    def fill(part: np.ndarray | None, idx: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+        """``part`` at the rows ``idx`` of an (n, *shape) array of zeros (``part`` itself when idx is all)."""
+        if part is not None and len(idx) == n:
+            return part
+        out = np.zeros((n,) + shape)
+        if part is not None:
+            out[idx] = part
+        return out
+
     ic = np.flatnonzero(has_c)
+    C = None
     if len(ic):
         try:
             C = _stack(sub(corners, ic), (8, 3), sub(entries, ic), "3D box corners")
         except ValueError as e:
             raise ValueError(f"3D box corners must be 8x3: {e}") from None
-        out.corners[ic] = C
     ip = np.flatnonzero(pose_form)
+    pR = pc = pd = None
     if len(ip):
         ents = sub(entries, ip)
         what = "rotation, center_cam or dimensions shape"
-        out.R[ip] = _stack(sub(rots, ip), (3, 3), ents, what)
-        out.center[ip] = _stack(sub(centers, ip), (3,), ents, what)
-        out.dims[ip] = _stack(sub(dims, ip), (3,), ents, what)
+        pR = _stack(sub(rots, ip), (3, 3), ents, what)
+        pc = _stack(sub(centers, ip), (3,), ents, what)
+        pd = _stack(sub(dims, ip), (3,), ents, what)
+    out = _Boxes(fill(C, ic, (8, 3)), fill(pR, ip, (3, 3)), fill(pc, ip, (3,)), fill(pd, ip, (3,)), has_c)
     only_c = np.flatnonzero(has_c & ~pose_form)
     if len(only_c):
         R, center, extent = pose_from_corners(out.corners[only_c])
