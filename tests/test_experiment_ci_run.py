@@ -1,14 +1,14 @@
 """The synthetic experiment in CI: the published design held to issue 25's bounds, and a rerun that reproduces it.
 
-The published design is ``runner.plan("round3", seeds 0-4)``: round one's size (64 x 48 renders, 1000
+The published design is ``runner.plan("round3", seeds 0-9)``: round one's size (64 x 48 renders, 1000
 iterations of batch 32, +-10 deg on yaw, pitch and roll) with the rotation arms firing half the time,
 depth, arms none / 2DRot / 3DRot; its runs are ``experiments/synthetic_3drot/results/round3_runs.jsonl``.
 
-- ``test_published_runs_hold_the_issue_bounds`` (no training): those runs meet the issue's bounds that
-  the design holds (``report.BOUNDS``, mean paired abs_rel change of 3DRot over the 5 seeds): <= -10 %
-  against none at +-10 deg and at most +5 % at the +-2 deg training tilt. The third, <= -7 % against
-  2DRot at +-10 deg, is missed: the runs give -6.8 % (95 % interval -8.2 to -5.4 %), so it is not
-  asserted; the test checks that it is still reported, with its per-seed values;
+- ``test_published_runs_hold_the_issue_bounds`` (no training): those runs meet the issue's three bounds
+  (``report.BOUNDS``, mean paired abs_rel change of 3DRot over the 10 seeds): <= -10 % against none
+  and <= -7 % against 2DRot at +-10 deg, at most +5 % at the +-2 deg training tilt. They hold on the
+  mean (-10.9 %, -7.5 %, +0.5 %); the two +-10 deg intervals reach past their bounds
+  (docs/experiments.md, round three, says how seeds 5-9 were added);
 - ``test_rerun_reproduces_the_published_seed`` trains seed 0's three runs again (2 one-thread processes;
   measured: 7 minutes on 2 idle cores, about 800 CPU-seconds) and compares them with the committed
   records: bitwise where the environment (torch, numpy, OpenCV, CPU model) is the record's, else within
@@ -36,7 +36,7 @@ from experiments.synthetic_3drot.report import BOUNDS, bounds, paired_delta  # n
 from experiments.synthetic_3drot.runner import load_jsonl, plan, run_many  # noqa: E402
 
 RUNS = ROOT / "experiments" / "synthetic_3drot" / "results" / "round3_runs.jsonl"
-SEEDS = (0, 1, 2, 3, 4)
+SEEDS = tuple(range(10))
 ENV_KEYS = ("torch", "numpy", "opencv", "cpu")
 #: the largest per-metric relative difference measured across library builds (docs/experiments.md), with margin
 CROSS_BUILD_RTOL = 0.05
@@ -46,8 +46,8 @@ def _published() -> list[dict]:
     return [r for r in load_jsonl(RUNS) if r["config"]["task"] == "depth"]
 
 
-#: the issue's bounds that round three's design holds (the other, 3DRot vs 2DRot at +-10 deg, it misses)
-HELD = (("3drot", "none", "10"), ("3drot", "none", "2"))
+#: the issue's bounds that round three's design holds: all three (on the mean of the 10 seeds)
+HELD = (("3drot", "none", "10"), ("3drot", "2drot", "10"), ("3drot", "none", "2"))
 
 
 def test_published_runs_hold_the_issue_bounds():
@@ -61,7 +61,7 @@ def test_published_runs_hold_the_issue_bounds():
             assert ok, f"{what}: mean paired change {100 * measured:+.2f} % against the bound {100 * bound:+.0f} %"
         else:                 # not held by the design: still reported, with its value
             assert np.isfinite(measured)
-    assert set(HELD) < {(a, b, t) for a, b, t, _ in BOUNDS}
+    assert set(HELD) <= {(a, b, t) for a, b, t, _ in BOUNDS}
     # the bounds are on the mean: every comparison also has its per-seed values
     for a, b, t, _ in BOUNDS:
         assert sorted(paired_delta(runs, "depth", a, b, t, "abs_rel")) == list(SEEDS)

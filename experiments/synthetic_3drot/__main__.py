@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .data import ARMS, TASKS
 from .report import plot, readme_paragraph, summary, update_docs
-from .runner import PLANS, config_key, load_jsonl, plan, run_many
+from .runner import PLAN_SEEDS, PLANS, config_key, load_jsonl, plan, run_many
 from .train import RunConfig
 
 DEFAULT_ARMS = {"depth": ("none", "2drot", "3drot"), "box": ("none", "2drot", "3drot"), "det": ("none", "2drot", "3drot")}
@@ -26,7 +26,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m experiments.synthetic_3drot", description=__doc__.splitlines()[0])
     ap.add_argument("--plan", default=None, choices=sorted(PLANS), help="a named set of runs (overrides --arms)")
     ap.add_argument("--task", default="depth", choices=[*TASKS, "all"])
-    ap.add_argument("--seeds", default="0,1,2,3,4", help="comma-separated ints")
+    ap.add_argument("--seeds", default=None,
+                    help="comma-separated ints (default: the plan's published seeds, runner.PLAN_SEEDS; else 0-4)")
     ap.add_argument("--arms", default=None, help=f"comma-separated, from {','.join(ARMS)} (default: none,2drot,3drot)")
     ap.add_argument("--jobs", type=int, default=1, help="parallel 1-thread processes (1: renders cached)")
     ap.add_argument("--iters", type=int, default=RunConfig.iters)
@@ -41,7 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.report is not None:
         runs = load_jsonl(a.report)
     else:
-        seeds = [int(s) for s in a.seeds.split(",") if s.strip()]
+        seeds = (list(PLAN_SEEDS.get(a.plan, range(5))) if a.seeds is None else
+                 [int(s) for s in a.seeds.split(",") if s.strip()])
         if a.plan is not None:
             configs = plan(a.plan, seeds)
         else:

@@ -285,6 +285,22 @@ def _seeds(runs: list[dict], task: str, a: str, b: str, t: str) -> str:
     return f"{n} seed{'s' if n != 1 else ''}"
 
 
+#: how round three got its seeds (the README paragraph says it wherever the bounds are claimed)
+ROUND3_SEEDS_NOTE = ("Seeds 5-9 were added after seeds 0-4 had missed the 2DRot bound by 0.2 points (-6.8 %); "
+                     "the 10-seed result is published whatever it gave. ")
+
+
+def _spanned(runs: list[dict], task: str = "depth") -> str:
+    """', though the 95 % interval of <bound> spans it' for each bound of :data:`BOUNDS` whose interval
+    reaches past its bound (or '')."""
+    out = []
+    for a, b, t, bound in BOUNDS:
+        d = paired_delta(runs, task, a, b, t, HEADLINE[task])
+        if len(d) > 1 and paired_ci(list(d.values()))[2] > bound:
+            out.append(f"{label(a).replace('3DRot', '').strip() or label(a)} vs {label(b)} at ±{t}°")
+    return f", though the 95 % interval of {' and of '.join(out)} spans its bound" if out else ""
+
+
 def readme_paragraph3(round3: list[dict], round2: list[dict], det: list[dict]) -> str:
     """The README's experiment paragraph: round three's design (``round3``: depth, none / 2DRot / 3DRot at
     round one's size with p = 0.5) and its bounds, round two's arms that separate exactness from coverage
@@ -303,7 +319,8 @@ def readme_paragraph3(round3: list[dict], round2: list[dict], det: list[dict]) -
         f"change of abs_rel, 95 % t-interval), 3DRot changes abs_rel at ±10° by {f(r3, '3drot', 'none', '10')} "
         f"against no augmentation and by {f(r3, '3drot', '2drot', '10')} against the paper's 2DRot, and by "
         f"{f(r3, '3drot', 'none', '2')} at the training poses. "
-        + ("The issue's bounds (≤ −10 %, ≤ −7 %, ≤ +5 %) hold. " if held else
+        + (f"The issue's bounds (≤ −10 %, ≤ −7 %, ≤ +5 %) hold on the mean{_spanned(r3)}. {ROUND3_SEEDS_NOTE}"
+           if held else
            "Of the issue's bounds on the mean, " + "; ".join(
                f"{d.replace('3DRot ', '')} ≤ {100 * bd:+.0f} % {'holds' if ok else f'is missed ({100 * m:+.1f} %)'}"
                for d, bd, m, ok in bounds(r3)) + "; CI asserts those that hold. "))

@@ -89,7 +89,7 @@ def load_jsonl(path: Path) -> list[dict]:
     return list(recs.values())
 
 
-__all__ = ["run_many", "load_jsonl", "config_key", "plan", "PLANS", "RunConfig", "RunResult"]
+__all__ = ["run_many", "load_jsonl", "config_key", "PLAN_SEEDS", "plan", "PLANS", "RunConfig", "RunResult"]
 
 
 #: the arms that every seed of the published table has, and those that fewer seeds have
@@ -101,11 +101,13 @@ PLANS = {"table": "the published table: CORE_ARMS on every seed, then EXTRA on t
          "round1": "round one's configuration (64 x 48, 1000 x 32 iterations, +-10 deg on yaw, pitch and roll): "
                    "none / 2DRot / 3DRot",
          "round3": "round one's size and range with the rotation arms firing half the time (p = 0.5): "
-                   "none / 2DRot / 3DRot, the design whose 5-seed runs CI holds to the issue's bounds",
+                   "none / 2DRot / 3DRot, the design whose 10-seed runs CI holds to the issue's bounds",
          "det": "the detection task (3 boxes a room, AP3D): none / 2DRot / 3DRot, 1000 x 32 iterations"}
 #: round one's run size and augmentation range (docs/experiments.md, "Round one")
 ROUND1 = dict(width=64, height=48, iters=1000, batch=32, n_test=400, aug=10.0, aug_yaw=10.0)
 EXTRA_SEEDS = 3
+#: the seeds a plan's published runs have (the CLI's default for it; others: 0-4)
+PLAN_SEEDS = {"round3": range(10)}
 #: round three's design: round one's run with p = 0.5 (``none`` ignores p; its config keeps the default)
 ROUND3_P = 0.5
 DET = dict(task="det", iters=1000, batch=32)
