@@ -12,8 +12,8 @@ depth, arms none / 2DRot / 3DRot; its runs are ``experiments/synthetic_3drot/res
 - ``test_rerun_reproduces_the_published_seed`` trains seed 0's three runs again (2 one-thread processes;
   measured: 7 minutes on 2 idle cores, about 800 CPU-seconds) and compares them with the committed
   records: bitwise where the environment (torch, numpy, OpenCV, CPU model) is the record's, else within
-  the cross-build spread measured in docs/experiments.md; the seed's paired changes larger than that
-  spread keep their sign.
+  twice the cross-build spread measured on the same runs (docs/experiments.md); the seed's paired
+  changes of 5 % or more keep their sign.
   It runs where ``CAMROT_EXPERIMENT=1`` (scripts/test.sh, hence CI, sets it): on a shared developer
   machine a plain ``pytest`` skips it. Core env only: the numpy1 nox session ignores this file.
 """
@@ -38,8 +38,13 @@ from experiments.synthetic_3drot.runner import load_jsonl, plan, run_many  # noq
 RUNS = ROOT / "experiments" / "synthetic_3drot" / "results" / "round3_runs.jsonl"
 SEEDS = tuple(range(10))
 ENV_KEYS = ("torch", "numpy", "opencv", "cpu")
-#: the largest per-metric relative difference measured across library builds (docs/experiments.md), with margin
-CROSS_BUILD_RTOL = 0.05
+#: per-metric tolerance across library builds: the largest relative difference measured on this seed's runs
+#: (results/crossbuild_round3.jsonl, numpy 1.26 + OpenCV 4.11 against the record: 5.3 %, sq_rel at +-15 deg;
+#: abs_rel 2.5 %), about doubled
+CROSS_BUILD_RTOL = 0.10
+#: a paired change of at least this size keeps its sign across builds (they moved by at most 1.3 points at
+#: the bounds' tilts, 3.4 at +-15 deg)
+SIGN_KEPT = 0.05
 
 
 def _published() -> list[dict]:
@@ -90,5 +95,5 @@ def test_rerun_reproduces_the_published_seed():
     for a, b, t, _ in BOUNDS:
         d_new = paired_delta(rerun, "depth", a, b, t, "abs_rel")[0]
         d_old = paired_delta(_published(), "depth", a, b, t, "abs_rel")[0]
-        if abs(d_old) >= 2 * CROSS_BUILD_RTOL:                  # an effect well above the cross-build spread
+        if abs(d_old) >= SIGN_KEPT:                             # an effect well above the cross-build spread
             assert np.sign(d_new) == np.sign(d_old), (a, b, t, d_new, d_old)
