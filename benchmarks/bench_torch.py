@@ -232,7 +232,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--compile", action="store_true", help="also time torch.compile of the full policy")
     ap.add_argument("--parts", action="store_true", help="also print the B=1 policy's per-call parts (CPU time)")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--processes", type=int, default=1,
+                    help="repeat the whole run in this many fresh processes and add the median of each ratio over "
+                         "them (the baselines' times differ more between processes than within one)")
     a = ap.parse_args(argv)
+    if a.processes > 1:
+        return _over_processes(a, sys.argv[1:] if argv is None else list(argv))
     device = torch.device(a.device)
     if device.type == "cpu":
         torch.set_num_threads(a.threads)
@@ -265,6 +270,50 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         with open(a.json, "w") as f:
             json.dump(results, f, indent=1)
+    return 0
+
+
+RATIOS = ("camrot_vs_grid_sample", "cpu_camrot_vs_grid_sample", "kornia_vs_camrot_speedup",
+          "cpu_kornia_vs_camrot_speedup")
+
+
+def _over_processes(a: argparse.Namespace, argv: list[str]) -> int:
+    """Run this script ``a.processes`` times (each its own process, printing its table), then print per
+    setting the median over processes of every ratio, with the goal it is held to."""
+    import subprocess
+    import tempfile
+    rest, skip = [], False
+    for x in argv:                      # this run's arguments without --processes / --json
+        if skip:
+            skip = False
+        elif x in ("--processes", "--json"):
+            skip = True
+        elif not x.startswith(("--processes=", "--json=")):
+            rest.append(x)
+    runs = []
+    with tempfile.TemporaryDirectory() as d:
+        for i in range(a.processes):
+            out = os.path.join(d, f"{i}.json")
+            print(f"-- process {i + 1} of {a.processes}", flush=True)
+            subprocess.run([sys.executable, os.path.abspath(__file__), *rest, "--json", out], check=True)
+            with open(out) as f:
+                runs.append([r for r in json.load(f) if "B" in r])
+    print(f"\nmedian over {a.processes} processes (min-max):")
+    summary = []
+    for j, r0 in enumerate(runs[0]):
+        g = _goal(r0, torch.device(a.device))
+        vals = {k: [run[j][k] for run in runs if k in run[j]] for k in RATIOS if k in r0}
+        med = {k: statistics.median(v) for k, v in vals.items()}
+        cells = []
+        for k, v in vals.items():
+            goal = "" if g is None else (f" (<= {g[0]:.2f}: {'ok' if med[k] <= g[0] else 'MISSED'})" if "grid" in k and g[0]
+                                         else f" (>= {g[1]:.0f}: {'ok' if med[k] >= g[1] else 'MISSED'})" if "kornia" in k else "")
+            cells.append(f"{k} {med[k]:.2f} ({min(v):.2f}-{max(v):.2f}){goal}")
+        print(f"B={r0['B']} {r0['size'][0]}x{r0['size'][1]}: " + "; ".join(cells))
+        summary.append({"B": r0["B"], "size": r0["size"], "median": med, "values": vals})
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump({"processes": runs, "median": summary}, f, indent=1)
     return 0
 
 
