@@ -92,14 +92,17 @@ def _git_commit() -> str:
 
 
 def environment() -> dict:
-    """What a run's floats depend on besides its config: library versions, CPU, threads, commit."""
+    """What a run's floats depend on besides its config: library versions, CPU and its SIMD kernels,
+    threads, commit."""
     import cv2
 
     import camrot
     return {"torch": torch.__version__, "numpy": np.__version__, "opencv": cv2.__version__,
             "camrot": getattr(camrot, "__version__", ""), "python": platform.python_version(),
             "cpu": _cpu_model(), "torch_threads": torch.get_num_threads(),
-            "deterministic": torch.are_deterministic_algorithms_enabled(), "commit": _git_commit()}
+            "deterministic": torch.are_deterministic_algorithms_enabled(), "commit": _git_commit(),
+            # the SIMD kernels in use (ATEN_CPU_CAPABILITY and OPENCV_CPU_DISABLE change them; '?': not used)
+            "kernels": f"torch {torch.backends.cpu.get_cpu_capability()}; cv2 {cv2.getCPUFeaturesLine()}"}
 
 
 def _images(samples: list[Sample]) -> torch.Tensor:
