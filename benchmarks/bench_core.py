@@ -6,6 +6,8 @@ the same rounds. Prints one table with the goal that must hold next to each rati
   warp_image / cv2.warpPerspective (same H)                                     <= 1.10
   valid_mask / nearest warp of a ones image (the mask it equals, pixel for pixel) <= 1.00
   NYU sample (rotation + RGB + depth with value update + valid mask) / same work  <= 1.10
+  the same NYU sample through the dict policy (RandomCameraRotation, its angles
+    fixed to the sample's: drawing and the dict on top) / same work             <= 1.10
   KITTI sample (rotation + RGB + valid mask + 120k points + 20 cuboids and their
     2D boxes) / same work                                                       <= 1.10
   image + valid mask + 1000 keypoints + 20 2D boxes / AlbumentationsX Perspective
@@ -38,11 +40,12 @@ import numpy as np
 import camrot
 from camrot.geometry.cuboids import cuboid_corners
 
-GOALS = {"image": 1.10, "mask": 1.00, "nyu": 1.10, "kitti": 1.10, "albu_persp": 1.00, "albu_affine": 1.00,
+GOALS = {"image": 1.10, "mask": 1.00, "nyu": 1.10, "policy": 1.10, "kitti": 1.10, "albu_persp": 1.00, "albu_affine": 1.00,
          "kornia": 1.00}
 NAMES = {"image": "warp_image / cv2.warpPerspective",
          "mask": "valid_mask / warp of a ones image",
          "nyu": "NYU (RGB+depth+update+mask) / same work",
+         "policy": "NYU through the dict policy, fixed angles / same work",
          "kitti": "KITTI (RGB+mask+120k pts+20 cuboids) / same work",
          "albu_persp": "img+mask+1000 kp+20 boxes / Albu Perspective",
          "albu_affine": "img+mask+1000 kp+20 boxes / Albu Affine",
@@ -125,6 +128,15 @@ def by_hand(d: dict, canvas: str = "expand") -> dict:
         t = camrot.rotation(cam, **a, canvas=canvas)
         return t.warp_image(img), t.warp_depth(depth), t.valid_mask()
 
+    # the dict policy (RandomCameraRotation) with its angles fixed to the sample's: drawing, the dict in
+    # and out and the table's rules on top of cr_nyu's work
+    aug = camrot.RandomCameraRotation(**{k: (v, v) for k, v in a.items()}, p=1.0, canvas=canvas, seed=0)
+    sample = {"image": img, "depth": depth, "K": cam.K}
+
+    def cr_policy():
+        out = aug(sample)
+        return out["image"], out["depth"], out["valid_mask"]
+
     def cr_kitti():
         t = camrot.rotation(cam, **a, canvas=canvas)
         out, m = t.warp_image(img), t.valid_mask()
@@ -135,10 +147,14 @@ def by_hand(d: dict, canvas: str = "expand") -> dict:
     a_, b_ = cr_nyu(), sw_nyu()
     assert np.array_equal(a_[0], b_[0]) and np.array_equal(a_[2], b_[2])
     assert np.allclose(a_[1], b_[1], rtol=1e-5, atol=0)
+    a_, b_ = cr_policy(), sw_nyu()
+    assert np.array_equal(a_[0], b_[0]) and np.array_equal(a_[2], b_[2])
+    assert np.allclose(a_[1], b_[1], rtol=1e-5, atol=0)
     a_, b_ = cr_kitti(), sw_kitti()
     assert np.array_equal(a_[0], b_[0]) and np.array_equal(a_[1], b_[1])
     assert np.allclose(a_[3], b_[3], atol=1e-6)                       # no cuboid crosses z = near here (z >= 3 m)
-    return {"T": T0, "sw_nyu": sw_nyu, "sw_kitti": sw_kitti, "cr_nyu": cr_nyu, "cr_kitti": cr_kitti}
+    return {"T": T0, "sw_nyu": sw_nyu, "sw_kitti": sw_kitti, "cr_nyu": cr_nyu, "cr_kitti": cr_kitti,
+            "cr_policy": cr_policy}
 
 
 def peers(d: dict) -> dict:
@@ -222,12 +238,13 @@ def main() -> None:
                "image": lambda: T.warp_image(d["img"]),
                "raw_mask": lambda: cv2.warpPerspective(ones, Hm, T.dst_size, flags=cv2.INTER_NEAREST),
                "mask": T.valid_mask,
-               "sw_nyu": f["sw_nyu"], "nyu": f["cr_nyu"], "sw_kitti": f["sw_kitti"], "kitti": f["cr_kitti"],
+               "sw_nyu": f["sw_nyu"], "nyu": f["cr_nyu"], "policy": f["cr_policy"], "sw_kitti": f["sw_kitti"], "kitti": f["cr_kitti"],
                "rotation": lambda: camrot.rotation(d["cam"], **d["angles"])}  # the per-sample fixed cost
         fns.update({k: v for k, v in p.items() if callable(v)})
         versions |= {f"{k.split('_')[0]} {v}" for k, v in p.items() if k.endswith("_version")}
         med = median_rounds(fns, args.rounds, args.inner, clock)
         cases = {"image": ("image", "raw_rgb"), "mask": ("mask", "raw_mask"), "nyu": ("nyu", "sw_nyu"),
+                 "policy": ("policy", "sw_nyu"),
                  "kitti": ("kitti", "sw_kitti"), "albu_persp": ("cr_2d", "albu_persp"),
                  "albu_affine": ("cr_2d", "albu_affine"), "kornia": ("cr_float", "kornia")}
         for key, (num, den) in cases.items():
