@@ -105,7 +105,7 @@ PLANS = {"table": "the published table: CORE_ARMS on every seed, then EXTRA on t
          "det": "the detection task (3 boxes a room, AP3D): none / 2DRot / 3DRot, 1000 x 32 iterations"}
 #: round one's run size and augmentation range (docs/experiments.md, "Round one")
 ROUND1 = dict(width=64, height=48, iters=1000, batch=32, n_test=400, aug=10.0, aug_yaw=10.0)
-EXTRA_SEEDS = 3
+EXTRA_SEEDS = 5
 #: the seeds a plan's published runs have (the CLI's default for it; others: 0-4)
 PLAN_SEEDS = {"round3": range(10)}
 #: round three's design: round one's run with p = 0.5 (``none`` ignores p; its config keeps the default)
