@@ -144,12 +144,10 @@ def by_hand(d: dict, canvas: str = "expand") -> dict:
         return out, m, buf, t.boxes2d_from_cuboids(*t.apply_cuboids(d["R"], d["c"], d["s"]))[0]
 
     # the outputs agree (the depth rule's factor is h3 . p' up to its scale, exactly as camrot's)
-    a_, b_ = cr_nyu(), sw_nyu()
-    assert np.array_equal(a_[0], b_[0]) and np.array_equal(a_[2], b_[2])
-    assert np.allclose(a_[1], b_[1], rtol=1e-5, atol=0)
-    a_, b_ = cr_policy(), sw_nyu()
-    assert np.array_equal(a_[0], b_[0]) and np.array_equal(a_[2], b_[2])
-    assert np.allclose(a_[1], b_[1], rtol=1e-5, atol=0)
+    for cr in (cr_nyu, cr_policy):
+        a_, b_ = cr(), sw_nyu()
+        assert np.array_equal(a_[0], b_[0]) and np.array_equal(a_[2], b_[2])
+        assert np.allclose(a_[1], b_[1], rtol=1e-5, atol=0)
     a_, b_ = cr_kitti(), sw_kitti()
     assert np.array_equal(a_[0], b_[0]) and np.array_equal(a_[1], b_[1])
     assert np.allclose(a_[3], b_[3], atol=1e-6)                       # no cuboid crosses z = near here (z >= 3 m)

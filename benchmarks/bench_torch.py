@@ -169,17 +169,27 @@ def _goal(r: dict, device: torch.device) -> tuple[float | None, float] | None:
     return (GOALS.get(r["B"]), KORNIA_GOAL) if device.type == "cpu" and tuple(r["size"]) == (640, 480) else None
 
 
+def _verdict(key: str, value: float, goal: tuple[float | None, float] | None) -> str:
+    """'<= 1.30 ok' / '>= 3x MISSED' for a ratio ``key`` (a grid_sample ratio or a kornia speed-up, either
+    clock) against its goal (:func:`_goal`), or '' where it has none."""
+    if goal is None:
+        return ""
+    if "grid_sample" in key:
+        return "" if goal[0] is None else f"<= {goal[0]:.2f} {'ok' if value <= goal[0] else 'MISSED'}"
+    return f">= {goal[1]:.0f}x {'ok' if value >= goal[1] else 'MISSED'}"
+
+
 def row(r: dict, device: torch.device, clock: str = "wall") -> str:
     """One table line: sizes, times, ratios with their goals (and whether they are met), by the
     wall clock or by this process's CPU time (steadier when other jobs share the cores)."""
     g = _goal(r, device)
     pre, ms = ("", r["ms"]) if clock == "wall" else ("cpu_", r["cpu_ms"])
     ratio = r[pre + "camrot_vs_grid_sample"]
-    goal1 = f"<= {g[0]:.2f} {'ok' if ratio <= g[0] else 'MISSED'}" if g and g[0] is not None else "-"
+    goal1 = _verdict("camrot_vs_grid_sample", ratio, g) or "-"
     if "kornia_vs_camrot_speedup" in r:
         k = r[pre + "kornia_vs_camrot_speedup"]
         kornia_ms, kcol = f"{ms['kornia']:9.2f}", f"{k:6.2f}x"
-        goal2 = f">= {g[1]:.0f}x {'ok' if k >= g[1] else 'MISSED'}" if g else "-"
+        goal2 = _verdict("kornia_vs_camrot_speedup", k, g) or "-"
     else:
         kornia_ms, kcol, goal2 = f"{'n/a':>9s}", f"{'n/a':>7s}", r["kornia_note"] or "-"
     grid = f"{r[pre + 'camrot_grid_vs_grid_sample']:5.2f}" if "camrot_grid_vs_grid_sample" in r else f"{'-':>5s}"
@@ -306,9 +316,8 @@ def _over_processes(a: argparse.Namespace, argv: list[str]) -> int:
         med = {k: statistics.median(v) for k, v in vals.items()}
         cells = []
         for k, v in vals.items():
-            goal = "" if g is None else (f" (<= {g[0]:.2f}: {'ok' if med[k] <= g[0] else 'MISSED'})" if "grid" in k and g[0]
-                                         else f" (>= {g[1]:.0f}: {'ok' if med[k] >= g[1] else 'MISSED'})" if "kornia" in k else "")
-            cells.append(f"{k} {med[k]:.2f} ({min(v):.2f}-{max(v):.2f}){goal}")
+            verdict = _verdict(k, med[k], g)
+            cells.append(f"{k} {med[k]:.2f} ({min(v):.2f}-{max(v):.2f})" + (f" ({verdict})" if verdict else ""))
         print(f"B={r0['B']} {r0['size'][0]}x{r0['size'][1]}: " + "; ".join(cells))
         summary.append({"B": r0["B"], "size": r0["size"], "median": med, "values": vals})
     if a.json:

@@ -153,6 +153,10 @@ def delta_table(runs: list[dict], task: str, metric: str | None = None) -> str:
     return "\n".join(lines)
 
 
+def _bound_name(a: str, b: str, t: str) -> str:
+    return f"{label(a)} vs {label(b)} at ±{t}°"
+
+
 def bounds(runs: list[dict], task: str = "depth") -> list[tuple[str, float, float, bool]]:
     """The issue's bounds: (description, bound, measured mean paired change, held)."""
     out = []
@@ -160,7 +164,7 @@ def bounds(runs: list[dict], task: str = "depth") -> list[tuple[str, float, floa
         d = paired_delta(runs, task, a, b, t, HEADLINE[task])
         if d:
             m = float(np.mean(list(d.values())))
-            out.append((f"{label(a)} vs {label(b)} at ±{t}°", bound, m, m <= bound))
+            out.append((_bound_name(a, b, t), bound, m, m <= bound))
     return out
 
 
@@ -291,13 +295,13 @@ ROUND3_SEEDS_NOTE = ("Seeds 5-9 were added after seeds 0-4 had missed the 2DRot 
 
 
 def _spanned(runs: list[dict], task: str = "depth") -> str:
-    """', though the 95 % interval of <bound> spans it' for each bound of :data:`BOUNDS` whose interval
-    reaches past its bound (or '')."""
+    """', though the 95 % interval of <bound> [and of <bound>] spans its bound' naming each bound of
+    :data:`BOUNDS` whose interval reaches past it, or ''."""
     out = []
     for a, b, t, bound in BOUNDS:
         d = paired_delta(runs, task, a, b, t, HEADLINE[task])
         if len(d) > 1 and paired_ci(list(d.values()))[2] > bound:
-            out.append(f"{label(a).replace('3DRot', '').strip() or label(a)} vs {label(b)} at ±{t}°")
+            out.append(_bound_name(a, b, t))
     return f", though the 95 % interval of {' and of '.join(out)} spans its bound" if out else ""
 
 
